@@ -1,0 +1,115 @@
+//! Conductor location, silhouette edges, diameter, ice thickness and load, with uncertainty and quality.
+
+use serde::{Deserialize, Serialize};
+
+/// How far a number can be trusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Quality {
+    /// Every check passed.
+    Ok,
+    /// A number exists but some check was marginal (few stations, high spread).
+    Degraded,
+    /// No trustworthy number: see the reason.
+    #[default]
+    Invalid,
+}
+
+impl Quality {
+    /// Register code: 0 ok, 1 degraded, 2 invalid.
+    pub fn code(self) -> u16 {
+        match self {
+            Quality::Ok => 0,
+            Quality::Degraded => 1,
+            Quality::Invalid => 2,
+        }
+    }
+}
+
+/// Why a measurement is degraded or invalid. The numeric codes are part of the Modbus map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Reason {
+    /// Nothing wrong.
+    #[default]
+    None,
+    /// No elongated conductor-like component was found in the image.
+    ConductorNotFound,
+    /// Fewer inlier matches on the conductor than the minimum.
+    TooFewMatches,
+    /// Silhouette edges were not found at enough stations.
+    EdgesNotFound,
+    /// The image is too dark (or too flat) to measure.
+    TooDark,
+    /// The calibration's image size does not fit the frame.
+    CalibrationMismatch,
+    /// The triangulated distance is outside the range the calibration allows.
+    DisparityOutOfRange,
+    /// The spread of the per-station diameters is too large.
+    HighSpread,
+    /// The camera did not deliver a usable frame pair.
+    CameraFault,
+    /// The calibration is missing or invalid.
+    CalibrationInvalid,
+}
+
+impl Reason {
+    /// Register code of this reason (stable; documented in the register map).
+    pub fn code(self) -> u16 {
+        match self {
+            Reason::None => 0,
+            Reason::ConductorNotFound => 1,
+            Reason::TooFewMatches => 2,
+            Reason::EdgesNotFound => 3,
+            Reason::TooDark => 4,
+            Reason::CalibrationMismatch => 5,
+            Reason::DisparityOutOfRange => 6,
+            Reason::HighSpread => 7,
+            Reason::CameraFault => 8,
+            Reason::CalibrationInvalid => 9,
+        }
+    }
+}
+
+/// One measurement of the iced conductor. Lengths in the unit named by each field.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Measurement {
+    /// Iced conductor diameter D (mm); NaN when invalid.
+    pub diameter_mm: f64,
+    /// 1σ uncertainty of D (mm).
+    pub diameter_sigma_mm: f64,
+    /// Radial ice thickness t = (D − d)/2 (mm), d the bare diameter.
+    pub radial_thickness_mm: f64,
+    /// 1σ uncertainty of t (mm).
+    pub radial_thickness_sigma_mm: f64,
+    /// Ice load per metre w = ρ·π·t·(d + t) (kg/m).
+    pub ice_load_kg_per_m: f64,
+    /// Distance from the left camera centre to the conductor axis (m).
+    pub distance_m: f64,
+    /// Quality flag.
+    pub quality: Quality,
+    /// Reason code for a degraded or invalid measurement.
+    pub reason: Reason,
+    /// Inlier matches used for the distance.
+    pub matches_used: u32,
+    /// Edge stations used for the diameter.
+    pub stations_used: u32,
+}
+
+impl Measurement {
+    /// An invalid measurement with a reason and NaN numbers.
+    pub fn invalid(reason: Reason) -> Self {
+        Measurement {
+            diameter_mm: f64::NAN,
+            diameter_sigma_mm: f64::NAN,
+            radial_thickness_mm: f64::NAN,
+            radial_thickness_sigma_mm: f64::NAN,
+            ice_load_kg_per_m: f64::NAN,
+            distance_m: f64::NAN,
+            quality: Quality::Invalid,
+            reason,
+            matches_used: 0,
+            stations_used: 0,
+        }
+    }
+}

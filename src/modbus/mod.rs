@@ -1,0 +1,1 @@
+//! (module arrives with its issue)

@@ -1,0 +1,3 @@
+//! Stereo geometry: cameras, rectification maps, triangulation.
+
+pub mod camera;
