@@ -1,1 +1,23 @@
-fn main() {}
+//! The `icesight` binary: parse, set up logging, run, report the error and exit status.
+
+use clap::Parser;
+
+fn main() {
+    let cli = icesight::cli::Cli::parse();
+    let subscriber = tracing_subscriber::fmt().with_env_filter(
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+    );
+    if cli.log_json {
+        subscriber.json().init();
+    } else {
+        subscriber.with_writer(std::io::stderr).init();
+    }
+    std::panic::set_hook(Box::new(|info| {
+        tracing::error!("panic: {info}");
+        eprintln!("icesight: internal error: {info}");
+    }));
+    if let Err(e) = icesight::cli::run(cli) {
+        eprintln!("icesight: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

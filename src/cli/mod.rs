@@ -1,1 +1,56 @@
-//! The command line: one file per subcommand.
+//! The command line: one file per subcommand; `main.rs` only parses and reports.
+
+pub mod simulate;
+pub mod synth;
+
+use clap::{Parser, Subcommand};
+
+/// A failed command: bad input (exit 2) or a fault of the program's own (exit 1).
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The user's input (a file, an argument) is unusable: exit status 2.
+    #[error("{0}")]
+    Input(String),
+    /// Something failed that is not the input's fault: exit status 1.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl CliError {
+    /// The process exit status for this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Internal(_) => 1,
+        }
+    }
+}
+
+/// icesight: stereo ice-thickness monitor for overhead lines, served over Modbus.
+#[derive(Debug, Parser)]
+#[command(name = "icesight", version, about)]
+pub struct Cli {
+    /// Log as JSON lines instead of human-readable text.
+    #[arg(long, global = true)]
+    pub log_json: bool,
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Render a calibrated stereo scene of an iced conductor with exact ground truth.
+    Synth(synth::SynthArgs),
+    /// Run the device loop on stored pairs (host simulation mode).
+    Simulate(simulate::SimulateArgs),
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Synth(a) => synth::run(&a),
+        Command::Simulate(a) => simulate::run(&a),
+    }
+}

@@ -1,0 +1,186 @@
+//! Rectification: `stereoRectify` once, maps kept for the life of the process, `remap` per frame,
+//! and the point transforms between input and rectified pixels.
+
+use super::StereoError;
+use crate::calib::StereoCalib;
+use crate::stereo::camera::Camera;
+use nalgebra::{Matrix3, Matrix3x4, Point3, Vector3};
+use opencv::core::{Mat, Rect, Scalar, Size, BORDER_CONSTANT, CV_16SC2};
+use opencv::prelude::*;
+
+fn mat3(m: &Matrix3<f64>) -> Result<Mat, StereoError> {
+    let rows: Vec<[f64; 3]> = (0..3).map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]).collect();
+    Ok(Mat::from_slice_2d(&rows)?)
+}
+
+fn read<const R: usize, const C: usize>(m: &Mat) -> Result<[[f64; C]; R], StereoError> {
+    let mut out = [[0.0; C]; R];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = *m.at_2d::<f64>(i as i32, j as i32)?;
+        }
+    }
+    Ok(out)
+}
+
+/// A rectified stereo rig at one image size: maps, rectified projections, point transforms.
+pub struct Rectifier {
+    calib: StereoCalib,
+    size: Size,
+    r1: Matrix3<f64>,
+    r2: Matrix3<f64>,
+    p1: Matrix3x4<f64>,
+    p2: Matrix3x4<f64>,
+    map_l: (Mat, Mat),
+    map_r: (Mat, Mat),
+    vertical: bool,
+}
+
+impl Rectifier {
+    /// Computes the rectification for images of `width`×`height` and builds the remap tables.
+    pub fn new(calib: &StereoCalib, width: u32, height: u32) -> Result<Rectifier, StereoError> {
+        calib.validate().map_err(|e| StereoError::Calibration(e.to_string()))?;
+        if calib.width != 0 && (calib.width != width || calib.height != height) {
+            return Err(StereoError::SizeMismatch { calib_width: calib.width, calib_height: calib.height, width, height });
+        }
+        let size = Size::new(width as i32, height as i32);
+        let (k1, k2) = (mat3(&calib.left.k())?, mat3(&calib.right.k())?);
+        let (d1, d2) = (Mat::from_slice_2d(&[calib.left.dist])?, Mat::from_slice_2d(&[calib.right.dist])?);
+        let r = mat3(&calib.r_matrix())?;
+        let t = Mat::from_slice_2d(&[[calib.t[0]], [calib.t[1]], [calib.t[2]]])?;
+        let (mut r1, mut r2, mut p1, mut p2, mut q) = (Mat::default(), Mat::default(), Mat::default(), Mat::default(), Mat::default());
+        let (mut roi1, mut roi2) = (Rect::default(), Rect::default());
+        opencv::calib3d::stereo_rectify(
+            &k1, &d1, &k2, &d2, size, &r, &t, &mut r1, &mut r2, &mut p1, &mut p2, &mut q,
+            opencv::calib3d::CALIB_ZERO_DISPARITY, 0.0, size, Some(&mut roi1), Some(&mut roi2),
+        )?;
+        let mut map_l = (Mat::default(), Mat::default());
+        let mut map_r = (Mat::default(), Mat::default());
+        opencv::calib3d::init_undistort_rectify_map(&k1, &d1, &r1, &p1, size, CV_16SC2, &mut map_l.0, &mut map_l.1)?;
+        opencv::calib3d::init_undistort_rectify_map(&k2, &d2, &r2, &p2, size, CV_16SC2, &mut map_r.0, &mut map_r.1)?;
+        let to3 = |a: [[f64; 3]; 3]| Matrix3::from_fn(|i, j| a[i][j]);
+        let to34 = |a: [[f64; 4]; 3]| Matrix3x4::from_fn(|i, j| a[i][j]);
+        let p2m = to34(read::<3, 4>(&p2)?);
+        Ok(Rectifier {
+            calib: calib.clone(),
+            size,
+            r1: to3(read::<3, 3>(&r1)?),
+            r2: to3(read::<3, 3>(&r2)?),
+            p1: to34(read::<3, 4>(&p1)?),
+            vertical: p2m[(1, 3)].abs() > p2m[(0, 3)].abs(),
+            p2: p2m,
+            map_l,
+            map_r,
+        })
+    }
+
+    /// Image size (px).
+    pub fn size(&self) -> (u32, u32) {
+        (self.size.width as u32, self.size.height as u32)
+    }
+
+    /// True when the rectified pair is stacked vertically (disparity along y).
+    pub fn is_vertical(&self) -> bool {
+        self.vertical
+    }
+
+    /// Rectified focal length (px).
+    pub fn focal_px(&self) -> f64 {
+        self.p1[(0, 0)]
+    }
+
+    /// Rectified baseline (m), positive.
+    pub fn baseline_m(&self) -> f64 {
+        let i = if self.vertical { 1 } else { 0 };
+        (self.p2[(i, 3)] / self.p2[(i, i)]).abs()
+    }
+
+    /// Remaps both images into the rectified frame; outputs are reused when size and type match.
+    pub fn remap_pair(&self, left: &Mat, right: &Mat, out_left: &mut Mat, out_right: &mut Mat) -> Result<(), StereoError> {
+        for img in [left, right] {
+            if img.cols() != self.size.width || img.rows() != self.size.height {
+                return Err(StereoError::SizeMismatch { calib_width: self.size.width as u32, calib_height: self.size.height as u32, width: img.cols().max(0) as u32, height: img.rows().max(0) as u32 });
+            }
+        }
+        let interp = opencv::imgproc::INTER_LINEAR;
+        opencv::imgproc::remap(left, out_left, &self.map_l.0, &self.map_l.1, interp, BORDER_CONSTANT, Scalar::all(0.0))?;
+        opencv::imgproc::remap(right, out_right, &self.map_r.0, &self.map_r.1, interp, BORDER_CONSTANT, Scalar::all(0.0))?;
+        Ok(())
+    }
+
+    fn to_input(cam: &Camera, r: &Matrix3<f64>, p: &Matrix3x4<f64>, x: f64, y: f64) -> (f64, f64) {
+        let n = Vector3::new((x - p[(0, 2)]) / p[(0, 0)], (y - p[(1, 2)]) / p[(1, 1)], 1.0);
+        let c = r.transpose() * n;
+        let (xd, yd) = cam.distort(c.x / c.z, c.y / c.z);
+        (cam.fx * xd + cam.cx, cam.fy * yd + cam.cy)
+    }
+
+    fn to_rectified(cam: &Camera, r: &Matrix3<f64>, p: &Matrix3x4<f64>, u: f64, v: f64) -> (f64, f64) {
+        let (x, y) = cam.undistort_normalized((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy);
+        let c = r * Vector3::new(x, y, 1.0);
+        (p[(0, 0)] * c.x / c.z + p[(0, 2)], p[(1, 1)] * c.y / c.z + p[(1, 2)])
+    }
+
+    /// Left rectified pixel → left input pixel.
+    pub fn left_to_input(&self, x: f64, y: f64) -> (f64, f64) {
+        Self::to_input(&self.calib.left, &self.r1, &self.p1, x, y)
+    }
+
+    /// Right rectified pixel → right input pixel.
+    pub fn right_to_input(&self, x: f64, y: f64) -> (f64, f64) {
+        Self::to_input(&self.calib.right, &self.r2, &self.p2, x, y)
+    }
+
+    /// Left input pixel → left rectified pixel.
+    pub fn left_to_rectified(&self, u: f64, v: f64) -> (f64, f64) {
+        Self::to_rectified(&self.calib.left, &self.r1, &self.p1, u, v)
+    }
+
+    /// Right input pixel → right rectified pixel.
+    pub fn right_to_rectified(&self, u: f64, v: f64) -> (f64, f64) {
+        Self::to_rectified(&self.calib.right, &self.r2, &self.p2, u, v)
+    }
+
+    /// The disparity range (px) for depths between `min_depth_m` and `max_depth_m`.
+    pub fn disparity_range_px(&self, min_depth_m: f64, max_depth_m: f64) -> (f64, f64) {
+        let fb = self.focal_px() * self.baseline_m();
+        (fb / max_depth_m.max(1e-6), fb / min_depth_m.max(1e-6))
+    }
+
+    /// Disparity along the baseline of a rectified match (px): x_l − x_r, or y_l − y_r when vertical.
+    pub fn disparity(&self, left: (f64, f64), right: (f64, f64)) -> f64 {
+        if self.vertical {
+            left.1 - right.1
+        } else {
+            left.0 - right.0
+        }
+    }
+
+    /// Triangulates a rectified match into the left camera frame (m).
+    pub fn triangulate(&self, left: (f64, f64), right: (f64, f64)) -> Option<Point3<f64>> {
+        let d = self.disparity(left, right);
+        if d <= 1e-9 {
+            return None;
+        }
+        let f = self.focal_px();
+        let z = f * self.baseline_m() / d;
+        let rect = Vector3::new((left.0 - self.p1[(0, 2)]) * z / f, (left.1 - self.p1[(1, 2)]) * z / self.p1[(1, 1)], z);
+        Some(Point3::from(self.r1.transpose() * rect))
+    }
+
+    /// The ray (left camera frame, unit) through a left rectified pixel.
+    pub fn left_ray(&self, x: f64, y: f64) -> Vector3<f64> {
+        let n = Vector3::new((x - self.p1[(0, 2)]) / self.p1[(0, 0)], (y - self.p1[(1, 2)]) / self.p1[(1, 1)], 1.0);
+        (self.r1.transpose() * n).normalize()
+    }
+
+    /// The ray (left camera frame, unit) through a right rectified pixel, and the right centre.
+    pub fn right_ray(&self, x: f64, y: f64) -> (Point3<f64>, Vector3<f64>) {
+        let n = Vector3::new((x - self.p2[(0, 2)]) / self.p2[(0, 0)], (y - self.p2[(1, 2)]) / self.p2[(1, 1)], 1.0);
+        // Rectified right frame = R2 · right frame; left = Rᵀ(right − T).
+        let r = self.calib.r_matrix();
+        let dir = r.transpose() * (self.r2.transpose() * n);
+        let centre = -(r.transpose() * self.calib.t_vector());
+        (Point3::from(centre), dir.normalize())
+    }
+}

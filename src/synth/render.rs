@@ -1,0 +1,147 @@
+//! The ray tracer: supersampled silhouette, shaded textured ice, backdrop, fog, gain, flakes, noise.
+
+use super::config::SceneConfig;
+use super::texture::{fractal3, Rng};
+use super::truth::{Eye, Hit, Truth};
+use nalgebra::Vector3;
+
+/// Linear RGB radiance of what a ray sees, each channel nominally in [0, 1], and its coverage
+/// by the conductor (1 or 0).
+fn shade(cfg: &SceneConfig, truth: &Truth, hit: &Hit, origin_dist: f64) -> ([f64; 3], f64) {
+    let seed = cfg.seed;
+    let light = Vector3::from(cfg.light_dir).normalize();
+    let (rgb, depth, cov) = match hit {
+        Hit::Conductor(p) => {
+            let n = truth.normal(p);
+            let lambert = cfg.ambient + cfg.diffuse * n.dot(&light).max(0.0);
+            let f = cfg.ice_texture_scale;
+            let tex = 1.0 + cfg.ice_texture_contrast * fractal3(seed, [p.x, p.y, p.z], f, 6, 0.7);
+            let v = cfg.ice_albedo * lambert * tex;
+            ([v * 0.95, v * 0.98, v], origin_dist, 1.0)
+        }
+        Hit::Wall(p) => {
+            let t = fractal3(seed.wrapping_add(101), [p.x, p.y, 0.0], 1.5, 7, 0.65);
+            let g = fractal3(seed.wrapping_add(202), [p.x, p.y, 0.0], 0.3, 3, 0.5);
+            let v = (0.42 + 0.38 * t).clamp(0.02, 1.0);
+            ([v * (0.85 + 0.2 * g), v * (1.0 + 0.1 * g), v * 0.8], origin_dist, 0.0)
+        }
+        Hit::Sky(d) => {
+            let t = fractal3(seed.wrapping_add(303), [d.x * 8.0, d.y * 8.0, d.z * 8.0], 1.0, 4, 0.6);
+            let v = cfg.sky_level * (1.0 - 0.04 * d.y) * (1.0 + cfg.sky_texture * t);
+            ([v * 0.97, v * 0.99, v], f64::INFINITY, 0.0)
+        }
+    };
+    if cfg.fog_density <= 0.0 {
+        return (rgb, cov);
+    }
+    let keep = (-cfg.fog_density * depth).exp();
+    let fog = 0.88;
+    ([rgb[0] * keep + fog * (1.0 - keep), rgb[1] * keep + fog * (1.0 - keep), rgb[2] * keep + fog * (1.0 - keep)], cov)
+}
+
+/// One image in linear float RGB (row-major, 3 per pixel) plus the conductor coverage per pixel.
+pub struct Linear {
+    /// Radiance, 3 floats per pixel (R, G, B).
+    pub rgb: Vec<f32>,
+    /// Fraction of each pixel covered by the conductor (0..1).
+    pub coverage: Vec<f32>,
+}
+
+/// Renders one camera's view, supersampling pixels the silhouette crosses.
+pub fn render_eye(cfg: &SceneConfig, truth: &Truth, eye: Eye) -> Linear {
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let mut rgb = vec![0f32; w * h * 3];
+    let mut coverage = vec![0f32; w * h];
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).clamp(1, 8);
+    let rows_per = h.div_ceil(threads);
+    std::thread::scope(|s| {
+        for (chunk, (rgb_chunk, cov_chunk)) in rgb.chunks_mut(rows_per * w * 3).zip(coverage.chunks_mut(rows_per * w)).enumerate() {
+            s.spawn(move || render_rows(cfg, truth, eye, chunk * rows_per, rgb_chunk, cov_chunk));
+        }
+    });
+    Linear { rgb, coverage }
+}
+
+fn render_rows(cfg: &SceneConfig, truth: &Truth, eye: Eye, y0: usize, rgb: &mut [f32], cov: &mut [f32]) {
+    let w = cfg.width as usize;
+    let rows = cov.len() / w;
+    // Conductor hit at the pixel corners (u ± 0.5, v ± 0.5): a pixel whose corners disagree is
+    // crossed by the silhouette and gets the dense supersampling.
+    let corner = |u: usize, v: usize| {
+        let (o, d) = truth.ray(eye, u as f64 - 0.5, v as f64 - 0.5);
+        truth.hit_cylinder(&o, &d).is_some()
+    };
+    let mut above: Vec<bool> = (0..=w).map(|u| corner(u, y0)).collect();
+    let mut below = vec![false; w + 1];
+    for r in 0..rows {
+        let v = y0 + r;
+        for (u, b) in below.iter_mut().enumerate() {
+            *b = corner(u, v + 1);
+        }
+        for u in 0..w {
+            let c = [above[u], above[u + 1], below[u], below[u + 1]];
+            let edge = c.iter().any(|&x| x != c[0]);
+            let n = if edge { cfg.edge_supersample as usize } else { 2 };
+            let mut acc = [0.0f64; 3];
+            let mut acc_cov = 0.0;
+            for sy in 0..n {
+                for sx in 0..n {
+                    let pu = u as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
+                    let pv = v as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
+                    let (o, d) = truth.ray(eye, pu, pv);
+                    let hit = truth.trace_ray(&o, &d);
+                    let dist = match hit {
+                        Hit::Conductor(p) | Hit::Wall(p) => (p - o).norm(),
+                        Hit::Sky(_) => f64::INFINITY,
+                    };
+                    let (c, k) = shade(cfg, truth, &hit, dist);
+                    acc[0] += c[0];
+                    acc[1] += c[1];
+                    acc[2] += c[2];
+                    acc_cov += k;
+                }
+            }
+            let inv = 1.0 / (n * n) as f64;
+            let i = r * w + u;
+            rgb[i * 3] = (acc[0] * inv) as f32;
+            rgb[i * 3 + 1] = (acc[1] * inv) as f32;
+            rgb[i * 3 + 2] = (acc[2] * inv) as f32;
+            cov[i] = (acc_cov * inv) as f32;
+        }
+        std::mem::swap(&mut above, &mut below);
+    }
+}
+
+/// Draws soft snow flakes at random places (a different draw per camera).
+pub fn add_flakes(img: &mut Linear, w: usize, h: usize, count: u32, rng: &mut Rng) {
+    for _ in 0..count {
+        let (cx, cy) = (rng.range(0.0, w as f64), rng.range(0.0, h as f64));
+        let radius = rng.range(1.0, 3.5);
+        let level = rng.range(0.93, 1.0);
+        let r = radius.ceil() as i64 + 1;
+        for y in (cy as i64 - r).max(0)..(cy as i64 + r + 1).min(h as i64) {
+            for x in (cx as i64 - r).max(0)..(cx as i64 + r + 1).min(w as i64) {
+                let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
+                let a = (radius + 0.5 - d).clamp(0.0, 1.0) as f32;
+                if a > 0.0 {
+                    let i = (y as usize * w + x as usize) * 3;
+                    for c in 0..3 {
+                        img.rgb[i + c] = img.rgb[i + c] * (1.0 - a) + level as f32 * a;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Applies gain and sensor noise and quantises to 8-bit BGR.
+pub fn to_bgr8(img: &Linear, gain: f64, noise_sigma: f64, rng: &mut Rng) -> Vec<u8> {
+    let mut out = vec![0u8; img.rgb.len()];
+    for (px, o) in img.rgb.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
+        for (c, &src) in [2usize, 1, 0].iter().enumerate() {
+            let v = px[src] as f64 * gain * 255.0 + noise_sigma * rng.normal();
+            o[c] = v.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}
