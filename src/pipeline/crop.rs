@@ -1,0 +1,250 @@
+//! Stage 3 (paper §3.3): crop to the conductor. Threshold (Otsu or fixed τ) a small grey copy,
+//! label connected components of both polarities, pick the most significant one, take its
+//! bounding box grown by a margin δ, clamped to the image.
+//!
+//! "Significant" = area × elongation (√ of the ratio of the second-moment eigenvalues), among
+//! components that touch at most `max_border_fraction` of the image border: on a near-white
+//! backdrop the largest bright blob is the sky, which holds most of the border; the conductor
+//! touches it only at its two ends.
+
+use super::{check_range, PipelineError};
+use opencv::core::{self, Mat, Rect, Size};
+use opencv::imgproc;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// How the crop threshold is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThresholdMode {
+    /// Otsu's threshold on the small grey copy.
+    Otsu,
+    /// The fixed `tau`.
+    Fixed,
+}
+
+/// Settings of the crop stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CropConfig {
+    /// Run the crop; off = the whole image. Default true.
+    pub enabled: bool,
+    /// Threshold mode. Default Otsu (the paper's choice).
+    pub threshold: ThresholdMode,
+    /// Fixed threshold τ (grey levels) for `threshold = "fixed"`. Default 128.
+    pub tau: f64,
+    /// Width of the small copy the components are found on (px). Default 320.
+    pub work_width_px: i32,
+    /// Gaussian σ on the small copy before thresholding (small px), against noise and snow. Default 1.0.
+    pub blur_sigma_px: f64,
+    /// Margin δ added on every side, at full input resolution (px, scaled by `s`). Default 24.
+    pub margin_px: f64,
+    /// Extra margin in multiples of the component's width across its axis (covers a conductor
+    /// that the threshold split along its shading). Default 0.5.
+    pub margin_widths: f64,
+    /// A component holding more than this fraction of the image border is backdrop. Default 0.15.
+    pub max_border_fraction: f64,
+    /// Smallest elongation (major/minor axis) of a conductor candidate. Default 4.
+    pub min_elongation: f64,
+    /// Smallest area of a candidate as a fraction of the image. Default 0.002.
+    pub min_area_fraction: f64,
+}
+
+impl Default for CropConfig {
+    fn default() -> Self {
+        CropConfig {
+            enabled: true,
+            threshold: ThresholdMode::Otsu,
+            tau: 128.0,
+            work_width_px: 320,
+            blur_sigma_px: 1.0,
+            margin_px: 24.0,
+            margin_widths: 0.5,
+            max_border_fraction: 0.15,
+            min_elongation: 4.0,
+            min_area_fraction: 0.002,
+        }
+    }
+}
+
+impl CropConfig {
+    /// Checks the values.
+    pub fn validate(&self) -> Result<(), PipelineError> {
+        check_range("crop.tau", self.tau, 0.0, 255.0)?;
+        check_range("crop.work_width_px", self.work_width_px as f64, 32.0, 4096.0)?;
+        check_range("crop.blur_sigma_px", self.blur_sigma_px, 0.0, 20.0)?;
+        check_range("crop.margin_px", self.margin_px, 0.0, 2000.0)?;
+        check_range("crop.margin_widths", self.margin_widths, 0.0, 10.0)?;
+        check_range("crop.max_border_fraction", self.max_border_fraction, 0.0, 1.0)?;
+        check_range("crop.min_elongation", self.min_elongation, 1.0, 1000.0)?;
+        check_range("crop.min_area_fraction", self.min_area_fraction, 0.0, 1.0)
+    }
+}
+
+/// The chosen crop, in the coordinates of the image given to [`Cropper::find`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crop {
+    /// The rectangle (px).
+    pub rect: Rect,
+    /// False when no component qualified and the rectangle is the whole image.
+    pub found: bool,
+    /// Elongation of the chosen component (1 when none).
+    pub elongation: f64,
+}
+
+#[derive(Clone, Copy, Default)]
+struct Moments {
+    n: f64,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    syy: f64,
+    sxy: f64,
+    border: u32,
+}
+
+/// The crop stage with its buffers.
+#[derive(Default)]
+pub struct Cropper {
+    grey: Mat,
+    small: Mat,
+    blurred: Mat,
+    bin: Mat,
+    labels: Mat,
+    stats: Mat,
+    centroids: Mat,
+    acc: Vec<Moments>,
+}
+
+impl Cropper {
+    /// Finds the conductor crop of an 8-bit image (1 or 3 channels). `scale` is `s`.
+    pub fn find(&mut self, cfg: &CropConfig, src: &Mat, scale: f64) -> Result<Crop, PipelineError> {
+        let full = Crop { rect: Rect::new(0, 0, src.cols(), src.rows()), found: false, elongation: 1.0 };
+        if !cfg.enabled || src.cols() < 8 || src.rows() < 8 {
+            return Ok(full);
+        }
+        let grey: &Mat = if src.channels() == 1 {
+            src
+        } else {
+            imgproc::cvt_color(src, &mut self.grey, imgproc::COLOR_RGB2GRAY, 0)?;
+            &self.grey
+        };
+        let f = (src.cols() as f64 / cfg.work_width_px as f64).max(1.0);
+        let size = Size::new(((src.cols() as f64 / f).round() as i32).max(8), ((src.rows() as f64 / f).round() as i32).max(8));
+        imgproc::resize(grey, &mut self.small, size, 0.0, 0.0, imgproc::INTER_AREA)?;
+        if cfg.blur_sigma_px > 0.0 {
+            imgproc::gaussian_blur(&self.small, &mut self.blurred, Size::new(0, 0), cfg.blur_sigma_px, cfg.blur_sigma_px, core::BORDER_REFLECT)?;
+        } else {
+            self.small.copy_to(&mut self.blurred)?;
+        }
+        let t = match cfg.threshold {
+            ThresholdMode::Otsu => imgproc::threshold(&self.blurred, &mut self.bin, 0.0, 255.0, imgproc::THRESH_BINARY | imgproc::THRESH_OTSU)?,
+            ThresholdMode::Fixed => cfg.tau,
+        };
+        let (w, h) = (size.width, size.height);
+        let perimeter = (2 * (w + h) - 4).max(1) as f64;
+        let mut best: Option<(f64, Rect, f64, f64)> = None; // score, bbox (small px), elongation, minor width
+        for polarity in [imgproc::THRESH_BINARY, imgproc::THRESH_BINARY_INV] {
+            imgproc::threshold(&self.blurred, &mut self.bin, t, 255.0, polarity)?;
+            let n = imgproc::connected_components_with_stats(&self.bin, &mut self.labels, &mut self.stats, &mut self.centroids, 8, core::CV_32S)?;
+            let n = n.max(0) as usize;
+            self.acc.clear();
+            self.acc.resize(n, Moments::default());
+            for y in 0..h {
+                let row = self.labels.at_row::<i32>(y)?;
+                let on_border_row = y == 0 || y == h - 1;
+                for (x, &l) in row.iter().enumerate() {
+                    if l <= 0 {
+                        continue;
+                    }
+                    let Some(m) = self.acc.get_mut(l as usize) else { continue };
+                    let (xf, yf) = (x as f64, y as f64);
+                    m.n += 1.0;
+                    m.sx += xf;
+                    m.sy += yf;
+                    m.sxx += xf * xf;
+                    m.syy += yf * yf;
+                    m.sxy += xf * yf;
+                    if on_border_row || x == 0 || x as i32 == w - 1 {
+                        m.border += 1;
+                    }
+                }
+            }
+            for (l, m) in self.acc.iter().enumerate().skip(1) {
+                if m.n < cfg.min_area_fraction * (w * h) as f64 || m.n < 3.0 {
+                    continue;
+                }
+                if m.border as f64 > cfg.max_border_fraction * perimeter {
+                    continue;
+                }
+                let (mx, my) = (m.sx / m.n, m.sy / m.n);
+                let cxx = m.sxx / m.n - mx * mx;
+                let cyy = m.syy / m.n - my * my;
+                let cxy = m.sxy / m.n - mx * my;
+                let tr = cxx + cyy;
+                let disc = ((cxx - cyy).powi(2) + 4.0 * cxy * cxy).sqrt();
+                let l1 = 0.5 * (tr + disc);
+                let l2 = (0.5 * (tr - disc)).max(1.0 / 12.0);
+                let elong = (l1 / l2).sqrt();
+                if elong < cfg.min_elongation {
+                    continue;
+                }
+                let score = m.n * elong;
+                if best.map_or(true, |b| score > b.0) {
+                    let st = |c: i32| self.stats.at_2d::<i32>(l as i32, c).copied();
+                    let r = Rect::new(st(imgproc::CC_STAT_LEFT)?, st(imgproc::CC_STAT_TOP)?, st(imgproc::CC_STAT_WIDTH)?, st(imgproc::CC_STAT_HEIGHT)?);
+                    best = Some((score, r, elong, (12.0 * l2).sqrt()));
+                }
+            }
+        }
+        let Some((_, r, elongation, minor)) = best else { return Ok(full) };
+        let margin = cfg.margin_px * scale + cfg.margin_widths * minor * f;
+        let x0 = ((r.x as f64 * f - margin).floor() as i32).max(0);
+        let y0 = ((r.y as f64 * f - margin).floor() as i32).max(0);
+        let x1 = (((r.x + r.width) as f64 * f + margin).ceil() as i32).min(src.cols());
+        let y1 = (((r.y + r.height) as f64 * f + margin).ceil() as i32).min(src.rows());
+        if x1 - x0 < 8 || y1 - y0 < 8 {
+            return Ok(full);
+        }
+        Ok(Crop { rect: Rect::new(x0, y0, x1 - x0, y1 - y0), found: true, elongation })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{Point, Scalar, CV_8UC1};
+
+    /// A near-white sky with a bright blob and a thick shaded grey conductor from (0, 90) to (399, 160).
+    fn scene() -> (Mat, Rect) {
+        let mut img = Mat::new_rows_cols_with_default(300, 400, CV_8UC1, Scalar::all(235.0)).unwrap();
+        imgproc::circle(&mut img, Point::new(320, 250), 60, Scalar::all(252.0), -1, imgproc::LINE_8, 0).unwrap();
+        // Shaded conductor: a lighter upper half and a darker lower half, 20 px thick.
+        imgproc::line(&mut img, Point::new(0, 90), Point::new(399, 160), Scalar::all(150.0), 20, imgproc::LINE_8, 0).unwrap();
+        imgproc::line(&mut img, Point::new(0, 85), Point::new(399, 155), Scalar::all(205.0), 8, imgproc::LINE_8, 0).unwrap();
+        let mut noise = Mat::new_rows_cols_with_default(300, 400, CV_8UC1, Scalar::all(0.0)).unwrap();
+        core::randn(&mut noise, &Scalar::all(0.0), &Scalar::all(4.0)).unwrap();
+        let mut out = Mat::default();
+        core::add(&img, &noise, &mut out, &core::no_array(), -1).unwrap();
+        // True bounding box of the drawn conductor (20 px line: ±10 around the axis).
+        (out, Rect::new(0, 78, 400, 93))
+    }
+
+    #[test]
+    fn crop_contains_conductor_not_sky() {
+        let (img, truth) = scene();
+        let crop = Cropper::default().find(&CropConfig { margin_px: 4.0, ..Default::default() }, &img, 1.0).unwrap();
+        assert!(crop.found, "no conductor found");
+        let r = crop.rect;
+        assert!(r.x <= truth.x && r.y <= truth.y && r.x + r.width >= truth.x + truth.width && r.y + r.height >= truth.y + truth.height, "crop {r:?} misses {truth:?}");
+        assert!(r.height < 160, "crop {r:?} is not tight: it took the sky");
+    }
+
+    #[test]
+    fn uniform_image_gives_full_frame() {
+        let img = Mat::new_rows_cols_with_default(50, 60, CV_8UC1, Scalar::all(128.0)).unwrap();
+        let crop = Cropper::default().find(&CropConfig::default(), &img, 1.0).unwrap();
+        assert!(!crop.found);
+        assert_eq!(crop.rect, Rect::new(0, 0, 60, 50));
+    }
+}

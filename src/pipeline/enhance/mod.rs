@@ -1,0 +1,133 @@
+//! Stage 2 (paper §3.2): image enhancement, MSR → CLAHE → unsharp → wavelet → bilateral → guided,
+//! each switchable; the chain ping-pongs between two buffers owned by [`Enhancer`].
+
+pub mod clahe;
+pub mod filters;
+pub mod msr;
+pub mod unsharp;
+pub mod wavelet;
+
+use super::preprocess::Channels;
+use super::PipelineError;
+use opencv::core::Mat;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+pub use clahe::ClaheConfig;
+pub use filters::{BilateralConfig, GuidedConfig};
+pub use msr::MsrConfig;
+pub use unsharp::UnsharpConfig;
+pub use wavelet::WaveletConfig;
+
+/// Settings of the whole enhancement chain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnhanceConfig {
+    /// Run the chain at all (each filter also has its own switch). Default true.
+    pub enabled: bool,
+    /// Multiscale retinex.
+    pub msr: MsrConfig,
+    /// CLAHE on L of Lab.
+    pub clahe: ClaheConfig,
+    /// Unsharp masking.
+    pub unsharp: UnsharpConfig,
+    /// Haar wavelet soft-threshold denoising.
+    pub wavelet: WaveletConfig,
+    /// Bilateral filter.
+    pub bilateral: BilateralConfig,
+    /// Guided filter.
+    pub guided: GuidedConfig,
+}
+
+impl Default for EnhanceConfig {
+    fn default() -> Self {
+        EnhanceConfig {
+            enabled: true,
+            msr: MsrConfig::default(),
+            clahe: ClaheConfig::default(),
+            unsharp: UnsharpConfig::default(),
+            wavelet: WaveletConfig::default(),
+            bilateral: BilateralConfig::default(),
+            guided: GuidedConfig::default(),
+        }
+    }
+}
+
+impl EnhanceConfig {
+    /// Checks every enabled filter's values.
+    pub fn validate(&self) -> Result<(), PipelineError> {
+        self.msr.validate()?;
+        self.clahe.validate()?;
+        self.unsharp.validate()?;
+        self.wavelet.validate()?;
+        self.bilateral.validate()?;
+        self.guided.validate()
+    }
+
+    /// True when at least one filter will run.
+    pub fn any(&self) -> bool {
+        self.enabled
+            && (self.msr.enabled || self.clahe.enabled || self.unsharp.enabled || self.wavelet.enabled || self.bilateral.enabled || self.guided.enabled)
+    }
+}
+
+/// The enhancement chain with every buffer it needs.
+#[derive(Default)]
+pub struct Enhancer {
+    msr: msr::Msr,
+    clahe: clahe::Clahe,
+    unsharp: unsharp::Unsharp,
+    wavelet: wavelet::Wavelet,
+    a: Mat,
+    b: Mat,
+}
+
+impl Enhancer {
+    /// Runs the enabled filters on `src` (8-bit, 1 or 3 channels) into `dst`.
+    /// `scale` is the preprocess factor `s` that spatial parameters are multiplied by.
+    pub fn apply(&mut self, cfg: &EnhanceConfig, src: &Mat, dst: &mut Mat, scale: f64, ch: Channels) -> Result<(), PipelineError> {
+        let mut have = false; // true once self.a holds the current image
+        macro_rules! stage {
+            ($on:expr, |$i:ident, $o:ident| $body:expr) => {
+                if cfg.enabled && $on {
+                    {
+                        let $i: &Mat = if have { &self.a } else { src };
+                        let $o: &mut Mat = &mut self.b;
+                        $body?;
+                    }
+                    std::mem::swap(&mut self.a, &mut self.b);
+                    have = true;
+                }
+            };
+        }
+        stage!(cfg.msr.enabled, |i, o| self.msr.apply(&cfg.msr, i, o, scale));
+        stage!(cfg.clahe.enabled, |i, o| self.clahe.apply(&cfg.clahe, i, o, ch));
+        stage!(cfg.unsharp.enabled, |i, o| self.unsharp.apply(&cfg.unsharp, i, o, scale));
+        stage!(cfg.wavelet.enabled, |i, o| self.wavelet.apply(&cfg.wavelet, i, o));
+        stage!(cfg.bilateral.enabled, |i, o| cfg.bilateral.apply(i, o, scale));
+        stage!(cfg.guided.enabled, |i, o| cfg.guided.apply(i, o, scale));
+        if have {
+            std::mem::swap(dst, &mut self.a);
+        } else {
+            src.copy_to(dst)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chain_keeps_size_and_type_and_reuses_buffers() {
+        let img = msr::tests::texture(96, 64);
+        let mut e = Enhancer::default();
+        let mut out = Mat::default();
+        e.apply(&EnhanceConfig::default(), &img, &mut out, 0.5, Channels::Grey).unwrap();
+        assert_eq!((out.rows(), out.cols(), out.typ()), (img.rows(), img.cols(), img.typ()));
+        let off = EnhanceConfig { enabled: false, ..Default::default() };
+        e.apply(&off, &img, &mut out, 0.5, Channels::Grey).unwrap();
+        assert_eq!(out.data_typed::<u8>().unwrap(), img.data_typed::<u8>().unwrap());
+    }
+}

@@ -1,0 +1,207 @@
+//! Stage 4 (paper §3.4): key points and descriptors, ORB (Rublee et al. 2011), SIFT (Lowe 2004)
+//! or their union ("hybrid", the paper's choice), capped per image.
+
+use super::{check_range, PipelineError};
+use opencv::core::{self, KeyPoint, Mat, Ptr, Vector};
+use opencv::features2d::{self, KeyPointsFilter, ORB, SIFT};
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Which detector(s) to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Detector {
+    /// ORB only (binary descriptors, Hamming distance).
+    Orb,
+    /// SIFT only (float descriptors, L2 distance).
+    Sift,
+    /// Both; each set is matched with its own norm and the matches are joined.
+    Hybrid,
+}
+
+/// Settings of the feature stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeatureConfig {
+    /// Run detection; off = no key points (the pair yields no matches). Default true.
+    pub enabled: bool,
+    /// Detector(s). Default hybrid (the paper's ORB + SIFT).
+    pub detector: Detector,
+    /// ORB `nfeatures` (count). Default 3000.
+    pub orb_features: i32,
+    /// ORB FAST threshold (grey levels). Default 20 (OpenCV's).
+    pub orb_fast_threshold: i32,
+    /// ORB pyramid levels. Default 8 (OpenCV's).
+    pub orb_levels: i32,
+    /// ORB pyramid scale factor. Default 1.2 (OpenCV's).
+    pub orb_scale_factor: f64,
+    /// SIFT contrast threshold (unitless, OpenCV's). Default 0.04.
+    pub sift_contrast_threshold: f64,
+    /// SIFT edge threshold (OpenCV's). Default 10.
+    pub sift_edge_threshold: f64,
+    /// Cap on key points per image over all detectors, strongest kept (count). Default 4000.
+    pub max_per_image: i32,
+}
+
+impl Default for FeatureConfig {
+    fn default() -> Self {
+        FeatureConfig {
+            enabled: true,
+            detector: Detector::Hybrid,
+            orb_features: 3000,
+            orb_fast_threshold: 20,
+            orb_levels: 8,
+            orb_scale_factor: 1.2,
+            sift_contrast_threshold: 0.04,
+            sift_edge_threshold: 10.0,
+            max_per_image: 4000,
+        }
+    }
+}
+
+impl FeatureConfig {
+    /// Checks the values.
+    pub fn validate(&self) -> Result<(), PipelineError> {
+        check_range("features.orb_features", self.orb_features as f64, 1.0, 100_000.0)?;
+        check_range("features.orb_fast_threshold", self.orb_fast_threshold as f64, 1.0, 255.0)?;
+        check_range("features.orb_levels", self.orb_levels as f64, 1.0, 16.0)?;
+        check_range("features.orb_scale_factor", self.orb_scale_factor, 1.01, 2.0)?;
+        check_range("features.sift_contrast_threshold", self.sift_contrast_threshold, 0.0, 1.0)?;
+        check_range("features.sift_edge_threshold", self.sift_edge_threshold, 1.0, 100.0)?;
+        check_range("features.max_per_image", self.max_per_image as f64, 1.0, 100_000.0)
+    }
+
+    fn runs_orb(&self) -> bool {
+        matches!(self.detector, Detector::Orb | Detector::Hybrid)
+    }
+
+    fn runs_sift(&self) -> bool {
+        matches!(self.detector, Detector::Sift | Detector::Hybrid)
+    }
+}
+
+/// Key points and descriptors of one image; ORB first, then SIFT, in one index space.
+#[derive(Default)]
+pub struct FeatureSet {
+    /// ORB key points (working-image pixels).
+    pub orb_kp: Vector<KeyPoint>,
+    /// ORB descriptors, one 32-byte row per key point.
+    pub orb_desc: Mat,
+    /// SIFT key points (working-image pixels).
+    pub sift_kp: Vector<KeyPoint>,
+    /// SIFT descriptors, one 128-float row per key point.
+    pub sift_desc: Mat,
+}
+
+impl FeatureSet {
+    /// Total key points.
+    pub fn len(&self) -> usize {
+        self.orb_kp.len() + self.sift_kp.len()
+    }
+
+    /// True when there are no key points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Position of key point `i` in the joint index space (ORB first).
+    pub fn point(&self, i: usize) -> Option<(f32, f32)> {
+        let kp = if i < self.orb_kp.len() { self.orb_kp.get(i) } else { self.sift_kp.get(i - self.orb_kp.len()) };
+        kp.ok().map(|k| (k.pt().x, k.pt().y))
+    }
+
+    /// Empties both sets, keeping their buffers.
+    pub fn clear(&mut self) {
+        self.orb_kp.clear();
+        self.sift_kp.clear();
+    }
+}
+
+/// The feature stage: detectors created once, reused.
+#[derive(Default)]
+pub struct Features {
+    orb: Option<(Ptr<ORB>, (i32, i32, i32, u64))>,
+    sift: Option<(Ptr<SIFT>, (u64, u64))>,
+}
+
+/// Moves every key point by `(dx, dy)` (crop offset → working image).
+fn shift(kps: &mut Vector<KeyPoint>, dx: f32, dy: f32) -> Result<(), PipelineError> {
+    for i in 0..kps.len() {
+        let mut k = kps.get(i)?;
+        let p = k.pt();
+        k.set_pt(core::Point2f::new(p.x + dx, p.y + dy));
+        kps.set(i, k)?;
+    }
+    Ok(())
+}
+
+impl Features {
+    /// Detects and describes key points of a grey image (an ROI is fine) into `out`;
+    /// key points are moved by `offset` (the ROI's origin) into working-image pixels.
+    pub fn detect(&mut self, cfg: &FeatureConfig, grey: &Mat, offset: (i32, i32), out: &mut FeatureSet) -> Result<(), PipelineError> {
+        out.clear();
+        if !cfg.enabled || grey.rows() < 16 || grey.cols() < 16 {
+            return Ok(());
+        }
+        let cap = cfg.max_per_image.max(1);
+        let orb_cap = if cfg.runs_sift() { (cap / 2).max(1) } else { cap };
+        if cfg.runs_orb() {
+            let key = (cfg.orb_features.min(orb_cap), cfg.orb_fast_threshold, cfg.orb_levels, cfg.orb_scale_factor.to_bits());
+            if self.orb.as_ref().map_or(true, |(_, k)| *k != key) {
+                let orb = ORB::create(key.0, cfg.orb_scale_factor as f32, cfg.orb_levels, 31, 0, 2, features2d::ORB_ScoreType::HARRIS_SCORE, 31, cfg.orb_fast_threshold)?;
+                self.orb = Some((orb, key));
+            }
+            if let Some((orb, _)) = self.orb.as_mut() {
+                orb.detect_and_compute(grey, &core::no_array(), &mut out.orb_kp, &mut out.orb_desc, false)?;
+            }
+        }
+        if cfg.runs_sift() {
+            let key = (cfg.sift_contrast_threshold.to_bits(), cfg.sift_edge_threshold.to_bits());
+            if self.sift.as_ref().map_or(true, |(_, k)| *k != key) {
+                self.sift = Some((SIFT::create(0, 3, cfg.sift_contrast_threshold, cfg.sift_edge_threshold, 1.6)?, key));
+            }
+            if let Some((sift, _)) = self.sift.as_mut() {
+                sift.detect(grey, &mut out.sift_kp, &core::no_array())?;
+                let room = (cap - out.orb_kp.len() as i32).max(0);
+                if out.sift_kp.len() as i32 > room {
+                    KeyPointsFilter::retain_best(&mut out.sift_kp, room)?;
+                    // retain_best keeps ties at the cut: enforce the cap exactly.
+                    while out.sift_kp.len() as i32 > room {
+                        out.sift_kp.remove(out.sift_kp.len() - 1)?;
+                    }
+                }
+                if !out.sift_kp.is_empty() {
+                    sift.compute(grey, &mut out.sift_kp, &mut out.sift_desc)?;
+                }
+            }
+        }
+        let (dx, dy) = (offset.0 as f32, offset.1 as f32);
+        if dx != 0.0 || dy != 0.0 {
+            shift(&mut out.orb_kp, dx, dy)?;
+            shift(&mut out.sift_kp, dx, dy)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hybrid_respects_cap_and_offset() {
+        let img = super::super::enhance::msr::tests::texture(200, 160);
+        let mut f = Features::default();
+        let mut set = FeatureSet::default();
+        let cfg = FeatureConfig { max_per_image: 60, ..Default::default() };
+        f.detect(&cfg, &img, (0, 0), &mut set).unwrap();
+        assert!(set.orb_kp.len() > 0 && set.sift_kp.len() > 0, "orb {} sift {}", set.orb_kp.len(), set.sift_kp.len());
+        assert!(set.len() <= 60, "cap exceeded: {}", set.len());
+        assert_eq!(set.orb_desc.rows() as usize, set.orb_kp.len());
+        assert_eq!(set.sift_desc.rows() as usize, set.sift_kp.len());
+        let p0 = set.point(0).unwrap();
+        f.detect(&cfg, &img, (100, 7), &mut set).unwrap();
+        let p1 = set.point(0).unwrap();
+        assert!((p1.0 - p0.0 - 100.0).abs() < 1e-3 && (p1.1 - p0.1 - 7.0).abs() < 1e-3);
+    }
+}

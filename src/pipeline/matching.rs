@@ -1,0 +1,273 @@
+//! Stage 5 (paper §3.5): descriptor matching. Brute force (Hamming for ORB, L2 for SIFT) with
+//! Lowe's ratio test ρ, optional cross-check, sorted by distance; and, for rectified pairs, the
+//! same test restricted to the epipolar band (same row ± tolerance, disparity in range).
+
+use super::features::FeatureSet;
+use super::{check_range, PipelineError};
+use opencv::core::{self, DMatch, Mat, Ptr, Vector};
+use opencv::features2d::BFMatcher;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the matching stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatchConfig {
+    /// Run matching; off = no matches. Default true.
+    pub enabled: bool,
+    /// Lowe's ratio ρ: keep a match when best < ρ · second best. Default 0.75 (the paper's).
+    pub ratio: f32,
+    /// Keep only mutual best matches. Default false.
+    pub cross_check: bool,
+    /// On rectified pairs, search only the epipolar band (icesight). Default true.
+    pub guided: bool,
+    /// Band half-height across the epipolar line (px, working image). Default 2.0.
+    pub band_px: f64,
+    /// With a single candidate in the band, accept it only below this Hamming distance (bits). Default 40.
+    pub lone_max_hamming: f32,
+    /// With a single candidate in the band, accept it only below this SIFT L2 distance. Default 150.
+    pub lone_max_l2: f32,
+}
+
+impl Default for MatchConfig {
+    fn default() -> Self {
+        MatchConfig { enabled: true, ratio: 0.75, cross_check: false, guided: true, band_px: 2.0, lone_max_hamming: 40.0, lone_max_l2: 150.0 }
+    }
+}
+
+impl MatchConfig {
+    /// Checks the values.
+    pub fn validate(&self) -> Result<(), PipelineError> {
+        check_range("matching.ratio", self.ratio as f64, 0.05, 1.0)?;
+        check_range("matching.band_px", self.band_px, 0.0, 100.0)
+    }
+}
+
+/// One tentative match in the joint (ORB, then SIFT) index spaces of the two sets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tentative {
+    /// Left key point index.
+    pub left: u32,
+    /// Right key point index.
+    pub right: u32,
+    /// Descriptor distance.
+    pub distance: f32,
+}
+
+/// The epipolar band of a rectified pair, in working pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Band {
+    /// Half-height across the epipolar line (px).
+    pub half_px: f64,
+    /// Smallest disparity `u_left − u_right` (px).
+    pub min_disp: f64,
+    /// Largest disparity (px).
+    pub max_disp: f64,
+    /// Disparity along y (vertical baseline).
+    pub vertical: bool,
+}
+
+impl Band {
+    /// `(u, v)`: coordinate along the baseline and across it.
+    pub fn uv(&self, p: (f32, f32)) -> (f64, f64) {
+        if self.vertical {
+            (p.1 as f64, p.0 as f64)
+        } else {
+            (p.0 as f64, p.1 as f64)
+        }
+    }
+
+    /// True when a left/right pair satisfies the band.
+    pub fn admits(&self, l: (f32, f32), r: (f32, f32)) -> bool {
+        let ((ul, vl), (ur, vr)) = (self.uv(l), self.uv(r));
+        let d = ul - ur;
+        (vl - vr).abs() <= self.half_px && d >= self.min_disp && d <= self.max_disp
+    }
+}
+
+/// Lowe's ratio test on k-NN lists (k ≥ 2); a list of one (a lone candidate) is kept.
+pub fn ratio_filter(knn: &Vector<Vector<DMatch>>, ratio: f32, out: &mut Vec<DMatch>) {
+    out.clear();
+    for list in knn.iter() {
+        match (list.get(0), list.get(1)) {
+            (Ok(a), Ok(b)) if a.distance < ratio * b.distance => out.push(a),
+            (Ok(a), Err(_)) => out.push(a),
+            _ => {}
+        }
+    }
+}
+
+/// Keeps the matches whose right point's best left match is the same left point.
+pub fn cross_check_filter(forward: &mut Vec<DMatch>, backward: &Vector<DMatch>) {
+    let back: Vec<(i32, i32)> = backward.iter().map(|m| (m.query_idx, m.train_idx)).collect();
+    forward.retain(|m| back.iter().any(|&(q, t)| q == m.train_idx && t == m.query_idx));
+}
+
+fn hamming(a: &[u8], b: &[u8]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x ^ y).count_ones()).sum::<u32>() as f32
+}
+
+fn l2(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()
+}
+
+/// The matching stage with its matchers and scratch lists.
+#[derive(Default)]
+pub struct Matcher {
+    hamming: Option<Ptr<BFMatcher>>,
+    l2: Option<Ptr<BFMatcher>>,
+    knn: Vector<Vector<DMatch>>,
+    back: Vector<DMatch>,
+    kept: Vec<DMatch>,
+    order: Vec<(f32, u32)>,
+}
+
+impl Matcher {
+    /// Brute-force ratio-test matching of both descriptor kinds; appends to `out`, sorted by distance.
+    pub fn match_all(&mut self, cfg: &MatchConfig, l: &FeatureSet, r: &FeatureSet, out: &mut Vec<Tentative>) -> Result<(), PipelineError> {
+        out.clear();
+        if !cfg.enabled {
+            return Ok(());
+        }
+        let kinds = [(core::NORM_HAMMING, &l.orb_desc, &r.orb_desc, l.orb_kp.len(), r.orb_kp.len(), 0u32, 0u32), (core::NORM_L2, &l.sift_desc, &r.sift_desc, l.sift_kp.len(), r.sift_kp.len(), l.orb_kp.len() as u32, r.orb_kp.len() as u32)];
+        for (norm, dl, dr, nl, nr, off_l, off_r) in kinds {
+            if nl == 0 || nr == 0 {
+                continue;
+            }
+            let slot = if norm == core::NORM_HAMMING { &mut self.hamming } else { &mut self.l2 };
+            let bf = match slot {
+                Some(b) => b,
+                None => slot.insert(BFMatcher::create(norm, false)?),
+            };
+            self.knn.clear();
+            bf.knn_train_match(dl, dr, &mut self.knn, 2, &core::no_array(), false)?;
+            ratio_filter(&self.knn, cfg.ratio, &mut self.kept);
+            if cfg.cross_check {
+                self.back.clear();
+                bf.train_match(dr, dl, &mut self.back, &core::no_array())?;
+                cross_check_filter(&mut self.kept, &self.back);
+            }
+            out.extend(self.kept.iter().map(|m| Tentative { left: m.query_idx as u32 + off_l, right: m.train_idx as u32 + off_r, distance: m.distance }));
+        }
+        out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
+        Ok(())
+    }
+
+    /// Ratio-test matching restricted to the epipolar band; one left point per right point
+    /// (the closer wins). Appends to `out`, sorted by distance.
+    pub fn match_band(&mut self, cfg: &MatchConfig, band: &Band, l: &FeatureSet, r: &FeatureSet, out: &mut Vec<Tentative>) -> Result<(), PipelineError> {
+        out.clear();
+        if !cfg.enabled {
+            return Ok(());
+        }
+        let (lo, so) = (l.orb_kp.len(), r.orb_kp.len());
+        self.band_kind(cfg, band, &l.orb_kp, &l.orb_desc, &r.orb_kp, &r.orb_desc, true, 0, 0, out)?;
+        self.band_kind(cfg, band, &l.sift_kp, &l.sift_desc, &r.sift_kp, &r.sift_desc, false, lo as u32, so as u32, out)?;
+        // Uniqueness: a right key point keeps only its best left partner.
+        out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
+        let mut taken = vec![false; r.len()];
+        out.retain(|m| !std::mem::replace(&mut taken[m.right as usize], true));
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn band_kind(&mut self, cfg: &MatchConfig, band: &Band, kl: &Vector<opencv::core::KeyPoint>, dl: &Mat, kr: &Vector<opencv::core::KeyPoint>, dr: &Mat, binary: bool, off_l: u32, off_r: u32, out: &mut Vec<Tentative>) -> Result<(), PipelineError> {
+        if kl.is_empty() || kr.is_empty() || dl.rows() as usize != kl.len() || dr.rows() as usize != kr.len() {
+            return Ok(());
+        }
+        let pr: Vec<(f32, f32)> = kr.iter().map(|k| (k.pt().x, k.pt().y)).collect();
+        // Right points sorted by their across-baseline coordinate v for a band lookup.
+        self.order.clear();
+        self.order.extend(pr.iter().enumerate().map(|(i, &p)| (band.uv(p).1 as f32, i as u32)));
+        self.order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (i, kp) in kl.iter().enumerate() {
+            let pl = (kp.pt().x, kp.pt().y);
+            let vl = band.uv(pl).1 as f32;
+            let start = self.order.partition_point(|e| e.0 < vl - band.half_px as f32);
+            let (mut best, mut second, mut best_j) = (f32::INFINITY, f32::INFINITY, usize::MAX);
+            for &(v, j) in &self.order[start..] {
+                if v > vl + band.half_px as f32 {
+                    break;
+                }
+                let j = j as usize;
+                if !band.admits(pl, pr[j]) {
+                    continue;
+                }
+                let d = if binary { hamming(dl.at_row::<u8>(i as i32)?, dr.at_row::<u8>(j as i32)?) } else { l2(dl.at_row::<f32>(i as i32)?, dr.at_row::<f32>(j as i32)?) };
+                if d < best {
+                    second = best;
+                    best = d;
+                    best_j = j;
+                } else if d < second {
+                    second = d;
+                }
+            }
+            if best_j == usize::MAX {
+                continue;
+            }
+            let lone_max = if binary { cfg.lone_max_hamming } else { cfg.lone_max_l2 };
+            let ok = if second.is_finite() { best < cfg.ratio * second } else { best <= lone_max };
+            if ok {
+                out.push(Tentative { left: i as u32 + off_l, right: best_j as u32 + off_r, distance: best });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn knn(lists: &[&[(i32, i32, f32)]]) -> Vector<Vector<DMatch>> {
+        lists.iter().map(|l| l.iter().map(|&(q, t, d)| DMatch::new(q, t, d).unwrap()).collect::<Vector<DMatch>>()).collect()
+    }
+
+    #[test]
+    fn ratio_test_by_hand() {
+        // 0: 10 < 0.75·20 keep; 1: 15 = 0.75·20 reject (strict); 2: 16 vs 20 reject; 3: lone keep; 4: empty.
+        let k = knn(&[&[(0, 5, 10.0), (0, 6, 20.0)], &[(1, 5, 15.0), (1, 7, 20.0)], &[(2, 1, 16.0), (2, 2, 20.0)], &[(3, 9, 50.0)], &[]]);
+        let mut out = Vec::new();
+        ratio_filter(&k, 0.75, &mut out);
+        let got: Vec<(i32, i32)> = out.iter().map(|m| (m.query_idx, m.train_idx)).collect();
+        assert_eq!(got, vec![(0, 5), (3, 9)]);
+    }
+
+    #[test]
+    fn bf_on_hand_built_binary_descriptors() {
+        // Left 0 equals right 1 exactly; left 1 is 1 bit from right 0 and 2 bits from right 2 (ambiguous).
+        let l = [[0u8; 32], [0xFF; 32]];
+        let mut r = [[0x0Fu8; 32], [0u8; 32], [0xFF; 32]];
+        r[0] = [0xFF; 32];
+        r[0][0] = 0xFE;
+        r[2][0] = 0xFC;
+        let mut ls = FeatureSet::default();
+        let mut rs = FeatureSet::default();
+        ls.orb_desc = Mat::from_slice_2d(&l).unwrap();
+        rs.orb_desc = Mat::from_slice_2d(&r).unwrap();
+        for i in 0..2 {
+            ls.orb_kp.push(opencv::core::KeyPoint::new_coords(i as f32, 0.0, 7.0, -1.0, 0.0, 0, -1).unwrap());
+        }
+        for i in 0..3 {
+            rs.orb_kp.push(opencv::core::KeyPoint::new_coords(i as f32, 0.0, 7.0, -1.0, 0.0, 0, -1).unwrap());
+        }
+        let mut m = Matcher::default();
+        let mut out = Vec::new();
+        m.match_all(&MatchConfig::default(), &ls, &rs, &mut out).unwrap();
+        // Left 1: best 1 bit, second 2 bits: 1 < 0.75·2 keeps it; left 0: 0 < 0.75·248.
+        assert_eq!(out.iter().map(|t| (t.left, t.right, t.distance)).collect::<Vec<_>>(), vec![(0, 1, 0.0), (1, 0, 1.0)]);
+        m.match_all(&MatchConfig { ratio: 0.4, ..Default::default() }, &ls, &rs, &mut out).unwrap();
+        assert_eq!(out.iter().map(|t| (t.left, t.right)).collect::<Vec<_>>(), vec![(0, 1)]);
+    }
+
+    #[test]
+    fn band_admits_rows_and_disparity() {
+        let b = Band { half_px: 1.0, min_disp: 2.0, max_disp: 10.0, vertical: false };
+        assert!(b.admits((20.0, 5.0), (15.0, 5.5)));
+        assert!(!b.admits((20.0, 5.0), (15.0, 6.5)), "row off by 1.5");
+        assert!(!b.admits((20.0, 5.0), (21.0, 5.0)), "negative disparity");
+        assert!(!b.admits((20.0, 5.0), (5.0, 5.0)), "disparity 15 too large");
+        let v = Band { vertical: true, ..b };
+        assert!(v.admits((5.0, 20.0), (5.5, 15.0)));
+    }
+}

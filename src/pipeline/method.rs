@@ -1,0 +1,358 @@
+//! The named methods and the [`Pipeline`] that runs a [`PipelineConfig`] on a stereo pair.
+//!
+//! `orb`, `sift`: the detector on the raw image; `orb2`: enhance + crop + ORB; `paper`: the full
+//! chain of Nusantika et al. (colour enhancement, crop, ORB ∪ SIFT, multi-threshold MAGSAC
+//! homography); `icesight`: rectify, crop first and enhance only the crop, ORB ∪ SIFT, matching in
+//! the epipolar band, epipolar refinement (fundamental matrix on raw pairs).
+//! The baselines share the paper's refinement so that the comparison isolates the earlier stages.
+
+use super::crop::{CropConfig, Cropper};
+use super::enhance::{EnhanceConfig, Enhancer};
+use super::features::{Detector, FeatureConfig, FeatureSet, Features};
+use super::geometry::Geometry;
+use super::matching::{Band, MatchConfig, Matcher, Tentative};
+use super::preprocess::{check_input, unscale, Channels, PreprocessConfig, Preprocessor};
+use super::refine::{Model, RefineConfig, Refiner};
+use super::{ms_since, Match, MatchResult, PipelineError};
+use opencv::core::{Mat, Rect};
+use opencv::imgproc;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// A named composition of the stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// ORB on the raw image.
+    Orb,
+    /// SIFT on the raw image.
+    Sift,
+    /// Enhancement + crop + ORB.
+    Orb2,
+    /// The paper's full chain with homography refinement.
+    Paper,
+    /// icesight's default (epipolar geometry).
+    Icesight,
+}
+
+impl Method {
+    /// Every method, in table order.
+    pub const ALL: [Method; 5] = [Method::Orb, Method::Sift, Method::Orb2, Method::Paper, Method::Icesight];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Orb => "orb",
+            Method::Sift => "sift",
+            Method::Orb2 => "orb2",
+            Method::Paper => "paper",
+            Method::Icesight => "icesight",
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Every stage's settings: the `[pipeline]` section of a board file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    /// Colour conversion and resize.
+    pub preprocess: PreprocessConfig,
+    /// Enhancement chain.
+    pub enhance: EnhanceConfig,
+    /// Conductor crop.
+    pub crop: CropConfig,
+    /// Key points.
+    pub features: FeatureConfig,
+    /// Matching.
+    pub matching: MatchConfig,
+    /// Refinement.
+    pub refine: RefineConfig,
+    /// Crop the preprocessed image and enhance only the crop (fast, icesight); false enhances the
+    /// whole frame and crops the result (the paper's order). Default true.
+    pub crop_first: bool,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig::preset(Method::Icesight)
+    }
+}
+
+/// Names accepted by [`PipelineConfig::set_stage`].
+pub const STAGE_NAMES: [&str; 12] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine"];
+
+impl PipelineConfig {
+    /// The settings of a named method.
+    pub fn preset(method: Method) -> PipelineConfig {
+        let off = EnhanceConfig { enabled: false, ..EnhanceConfig::default() };
+        let homography = RefineConfig { model: Model::Homography, ..RefineConfig::default() };
+        let raw_matching = MatchConfig { guided: false, ..MatchConfig::default() };
+        let base = PipelineConfig {
+            preprocess: PreprocessConfig::default(),
+            enhance: off.clone(),
+            crop: CropConfig { enabled: false, ..CropConfig::default() },
+            features: FeatureConfig { detector: Detector::Orb, ..FeatureConfig::default() },
+            matching: raw_matching.clone(),
+            refine: homography.clone(),
+            crop_first: false,
+        };
+        match method {
+            Method::Orb => base,
+            Method::Sift => PipelineConfig { features: FeatureConfig { detector: Detector::Sift, ..FeatureConfig::default() }, ..base },
+            Method::Orb2 => PipelineConfig { enhance: EnhanceConfig::default(), crop: CropConfig::default(), ..base },
+            Method::Paper => PipelineConfig {
+                preprocess: PreprocessConfig { grey: false, ..PreprocessConfig::default() },
+                enhance: EnhanceConfig::default(),
+                crop: CropConfig::default(),
+                features: FeatureConfig::default(),
+                ..base
+            },
+            Method::Icesight => {
+                let mut enhance = EnhanceConfig::default();
+                // On the conductor crop only the contrast stages pay for themselves; the smoothing
+                // filters erase the fine ice texture the descriptors need.
+                enhance.msr.enabled = false;
+                enhance.unsharp.enabled = false;
+                enhance.wavelet.enabled = false;
+                enhance.bilateral.enabled = false;
+                enhance.guided.enabled = false;
+                PipelineConfig {
+                    preprocess: PreprocessConfig::default(),
+                    enhance,
+                    crop: CropConfig::default(),
+                    features: FeatureConfig::default(),
+                    matching: MatchConfig::default(),
+                    refine: RefineConfig::default(),
+                    crop_first: true,
+                }
+            }
+        }
+    }
+
+    /// Checks every stage's values.
+    pub fn validate(&self) -> Result<(), PipelineError> {
+        self.preprocess.validate()?;
+        self.enhance.validate()?;
+        self.crop.validate()?;
+        self.features.validate()?;
+        self.matching.validate()?;
+        self.refine.validate()
+    }
+
+    /// Switches one stage (see [`STAGE_NAMES`]) on or off.
+    pub fn set_stage(&mut self, name: &str, on: bool) -> Result<(), PipelineError> {
+        let e = &mut self.enhance;
+        let flag = match name {
+            "preprocess" => &mut self.preprocess.enabled,
+            "enhance" => &mut e.enabled,
+            "msr" => &mut e.msr.enabled,
+            "clahe" => &mut e.clahe.enabled,
+            "unsharp" => &mut e.unsharp.enabled,
+            "wavelet" => &mut e.wavelet.enabled,
+            "bilateral" => &mut e.bilateral.enabled,
+            "guided" => &mut e.guided.enabled,
+            "crop" => &mut self.crop.enabled,
+            "features" => &mut self.features.enabled,
+            "matching" => &mut self.matching.enabled,
+            "refine" => &mut self.refine.enabled,
+            _ => return Err(PipelineError::Config { field: "stage", message: format!("unknown stage {name:?}; known: {}", STAGE_NAMES.join(", ")) }),
+        };
+        *flag = on;
+        if on && !matches!(name, "preprocess" | "crop" | "features" | "matching" | "refine") {
+            e.enabled = true;
+        }
+        Ok(())
+    }
+}
+
+/// The pipeline with every buffer it needs, created once and reused for every pair.
+pub struct Pipeline {
+    cfg: PipelineConfig,
+    method: Option<Method>,
+    pre: Preprocessor,
+    enh: Enhancer,
+    cropper: Cropper,
+    feats: Features,
+    matcher: Matcher,
+    refiner: Refiner,
+    rect: [Mat; 2],
+    work: [Mat; 2],
+    enhanced: [Mat; 2],
+    cropped: [Mat; 2],
+    grey: [Mat; 2],
+    sets: [FeatureSet; 2],
+    tentative: Vec<Tentative>,
+    pl: Vec<(f32, f32)>,
+    pr: Vec<(f32, f32)>,
+    inliers: Vec<bool>,
+}
+
+impl Pipeline {
+    /// A pipeline for a named method.
+    pub fn for_method(method: Method) -> Result<Pipeline, PipelineError> {
+        let mut p = Pipeline::new(PipelineConfig::preset(method))?;
+        p.method = Some(method);
+        Ok(p)
+    }
+
+    /// A pipeline for explicit settings (checked).
+    pub fn new(cfg: PipelineConfig) -> Result<Pipeline, PipelineError> {
+        cfg.validate()?;
+        Ok(Pipeline {
+            cfg,
+            method: None,
+            pre: Preprocessor::default(),
+            enh: Enhancer::default(),
+            cropper: Cropper::default(),
+            feats: Features::default(),
+            matcher: Matcher::default(),
+            refiner: Refiner::default(),
+            rect: Default::default(),
+            work: Default::default(),
+            enhanced: Default::default(),
+            cropped: Default::default(),
+            grey: Default::default(),
+            sets: Default::default(),
+            tentative: Vec::new(),
+            pl: Vec::new(),
+            pr: Vec::new(),
+            inliers: Vec::new(),
+        })
+    }
+
+    /// Labels results with a method name (for a custom config derived from a preset).
+    pub fn with_method(mut self, method: Method) -> Pipeline {
+        self.method = Some(method);
+        self
+    }
+
+    /// The settings in use.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.cfg
+    }
+
+    /// Runs the pipeline on one pair (8-bit BGR or grey images of the same size).
+    pub fn run(&mut self, left: &Mat, right: &Mat, geom: &Geometry) -> Result<MatchResult, PipelineError> {
+        let mut out = MatchResult::default();
+        self.run_into(left, right, geom, &mut out)?;
+        Ok(out)
+    }
+
+    /// As [`Pipeline::run`], writing into `out` and reusing its allocations.
+    pub fn run_into(&mut self, left: &Mat, right: &Mat, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
+        let t0 = Instant::now();
+        out.clear();
+        out.method = self.method;
+        check_input("left", left)?;
+        check_input("right", right)?;
+        if left.size()? != right.size()? {
+            return Err(PipelineError::SizeMismatch { left_w: left.cols(), left_h: left.rows(), right_w: right.cols(), right_h: right.rows() });
+        }
+        let cfg = &self.cfg;
+        let s = cfg.preprocess.effective_scale();
+        let mut rect = std::mem::take(&mut self.rect);
+        let inputs: [&Mat; 2] = if let Geometry::Calibrated(r) = geom {
+            let t = Instant::now();
+            let [rl, rr] = &mut rect;
+            let res = r.remap_pair(left, right, rl, rr);
+            out.timings.rectify_ms = ms_since(t);
+            if let Err(e) = res {
+                self.rect = rect;
+                return Err(e);
+            }
+            [&rect[0], &rect[1]]
+        } else {
+            [left, right]
+        };
+        for side in 0..2 {
+            let t = Instant::now();
+            let ch = self.pre.apply(&cfg.preprocess, inputs[side], &mut self.work[side])?;
+            out.timings.preprocess_ms += ms_since(t);
+            let enhance = cfg.enhance.any();
+            let (crop, img): (Rect, &Mat) = if cfg.crop_first || !enhance {
+                let t = Instant::now();
+                let crop = self.cropper.find(&cfg.crop, &self.work[side], s)?.rect;
+                out.timings.crop_ms += ms_since(t);
+                if enhance {
+                    let t = Instant::now();
+                    Mat::roi(&self.work[side], crop)?.copy_to(&mut self.cropped[side])?;
+                    self.enh.apply(&cfg.enhance, &self.cropped[side], &mut self.enhanced[side], s, ch)?;
+                    out.timings.enhance_ms += ms_since(t);
+                    (crop, &self.enhanced[side])
+                } else {
+                    Mat::roi(&self.work[side], crop)?.copy_to(&mut self.cropped[side])?;
+                    (crop, &self.cropped[side])
+                }
+            } else {
+                let t = Instant::now();
+                self.enh.apply(&cfg.enhance, &self.work[side], &mut self.enhanced[side], s, ch)?;
+                out.timings.enhance_ms += ms_since(t);
+                let t = Instant::now();
+                let crop = self.cropper.find(&cfg.crop, &self.enhanced[side], s)?.rect;
+                out.timings.crop_ms += ms_since(t);
+                Mat::roi(&self.enhanced[side], crop)?.copy_to(&mut self.cropped[side])?;
+                (crop, &self.cropped[side])
+            };
+            let r = [crop.x, crop.y, crop.width, crop.height];
+            if side == 0 {
+                out.crop_left = r;
+            } else {
+                out.crop_right = r;
+            }
+            let t = Instant::now();
+            let grey_img: &Mat = if img.channels() == 1 {
+                img
+            } else {
+                let code = if ch == Channels::Rgb { imgproc::COLOR_RGB2GRAY } else { imgproc::COLOR_BGR2GRAY };
+                imgproc::cvt_color(img, &mut self.grey[side], code, 0)?;
+                &self.grey[side]
+            };
+            self.feats.detect(&cfg.features, grey_img, (crop.x, crop.y), &mut self.sets[side])?;
+            out.timings.features_ms += ms_since(t);
+        }
+        self.rect = rect;
+
+        let band = geom.is_rectified().then(|| {
+            let (lo, hi) = geom.disparity_window(cfg.refine.min_depth_m, cfg.refine.max_depth_m);
+            Band { half_px: cfg.matching.band_px, min_disp: lo * s, max_disp: hi * s, vertical: geom.is_vertical() }
+        });
+        let t = Instant::now();
+        let [sl, sr] = &self.sets;
+        match (&band, cfg.matching.guided) {
+            (Some(b), true) => self.matcher.match_band(&cfg.matching, b, sl, sr, &mut self.tentative)?,
+            _ => self.matcher.match_all(&cfg.matching, sl, sr, &mut self.tentative)?,
+        }
+        out.timings.matching_ms = ms_since(t);
+
+        let t = Instant::now();
+        self.pl.clear();
+        self.pr.clear();
+        for m in &self.tentative {
+            self.pl.push(sl.point(m.left as usize).unwrap_or((f32::NAN, f32::NAN)));
+            self.pr.push(sr.point(m.right as usize).unwrap_or((f32::NAN, f32::NAN)));
+        }
+        self.refiner.refine(&cfg.refine, band.as_ref(), s, &self.pl, &self.pr, &mut self.inliers)?;
+        out.timings.refine_ms = ms_since(t);
+
+        let to_input = |p: (f32, f32), left: bool| {
+            let (x, y) = (unscale(p.0 as f64, s), unscale(p.1 as f64, s));
+            let (x, y) = if left { geom.left_to_input(x, y) } else { geom.right_to_input(x, y) };
+            [x, y]
+        };
+        out.keypoints_left.extend((0..sl.len()).filter_map(|i| sl.point(i)).map(|p| to_input(p, true)));
+        out.keypoints_right.extend((0..sr.len()).filter_map(|i| sr.point(i)).map(|p| to_input(p, false)));
+        for (k, m) in self.tentative.iter().enumerate() {
+            let (Some(l), Some(r)) = (out.keypoints_left.get(m.left as usize), out.keypoints_right.get(m.right as usize)) else { continue };
+            out.matches.push(Match { left: *l, right: *r, left_index: m.left, right_index: m.right, distance: m.distance, inlier: self.inliers.get(k).copied().unwrap_or(false) });
+        }
+        out.timings.total_ms = ms_since(t0);
+        Ok(())
+    }
+}
