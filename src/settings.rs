@@ -144,11 +144,8 @@ impl Settings {
 
     /// Check ranges and the relations between fields.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        let (w, a, h) = (
-            f64::from(self.warning_threshold_mm),
-            f64::from(self.alarm_threshold_mm),
-            f64::from(self.hysteresis_mm),
-        );
+        let (w, a, h) =
+            (f64::from(self.warning_threshold_mm), f64::from(self.alarm_threshold_mm), f64::from(self.hysteresis_mm));
         check("warning_threshold_mm", w, 0.1, 100.0)?;
         check("alarm_threshold_mm", a, 0.1, 100.0)?;
         check("hysteresis_mm", h, 0.0, 50.0)?;
@@ -340,8 +337,8 @@ mod tests {
         // version 1 | f32 LE 6.4, 10.2, 1.0 | varint 3, 5 | f32 LE 28.1, 900.0 | varint 60 | u8 1 | CRC-32 LE.
         // An intended change of this encoding bumps SETTINGS_VERSION and this vector together.
         let golden: [u8; 29] = [
-            0x01, 0xcd, 0xcc, 0xcc, 0x40, 0x33, 0x33, 0x23, 0x41, 0x00, 0x00, 0x80, 0x3f, 0x03, 0x05,
-            0xcd, 0xcc, 0xe0, 0x41, 0x00, 0x00, 0x61, 0x44, 0x3c, 0x01, 0x8a, 0xc8, 0x67, 0xce,
+            0x01, 0xcd, 0xcc, 0xcc, 0x40, 0x33, 0x33, 0x23, 0x41, 0x00, 0x00, 0x80, 0x3f, 0x03, 0x05, 0xcd, 0xcc, 0xe0,
+            0x41, 0x00, 0x00, 0x61, 0x44, 0x3c, 0x01, 0x8a, 0xc8, 0x67, 0xce,
         ];
         assert_eq!(Settings::default().encode().unwrap_or_default(), golden);
         assert_eq!(Settings::decode(&golden).ok(), Some(Settings::default()));

@@ -141,20 +141,20 @@ async fn exceptions_follow_the_specification() {
     let f = start(|_| {}).await;
     let mut s = TcpStream::connect(f.addr).await.expect("connect");
     let cases: &[(&[u8], &[u8])] = &[
-        (&[4, 0, 0, 0, 126], &[0x84, 3]),             // quantity 126
-        (&[4, 0, 0, 0, 0], &[0x84, 3]),               // quantity 0
-        (&[1, 0, 0, 0x07, 0xD1], &[0x81, 3]),         // 2001 coils
-        (&[4, 0, 46, 0, 1], &[0x84, 2]),              // past the input map
-        (&[4, 0xFF, 0xFF, 0, 2], &[0x84, 2]),         // address overflow
-        (&[3, 0, 8, 0, 2], &[0x83, 2]),               // past the holding map
-        (&[2, 0, 0, 0, 11], &[0x82, 2]),              // past the discrete inputs
-        (&[0x41, 1, 2], &[0xC1, 1]),                  // unknown function
-        (&[0x07], &[0x87, 1]),                        // read exception status: not supported
+        (&[4, 0, 0, 0, 126], &[0x84, 3]),              // quantity 126
+        (&[4, 0, 0, 0, 0], &[0x84, 3]),                // quantity 0
+        (&[1, 0, 0, 0x07, 0xD1], &[0x81, 3]),          // 2001 coils
+        (&[4, 0, 46, 0, 1], &[0x84, 2]),               // past the input map
+        (&[4, 0xFF, 0xFF, 0, 2], &[0x84, 2]),          // address overflow
+        (&[3, 0, 8, 0, 2], &[0x83, 2]),                // past the holding map
+        (&[2, 0, 0, 0, 11], &[0x82, 2]),               // past the discrete inputs
+        (&[0x41, 1, 2], &[0xC1, 1]),                   // unknown function
+        (&[0x07], &[0x87, 1]),                         // read exception status: not supported
         (&[0x10, 0, 0, 0, 2, 3, 0, 1, 0], &[0x90, 3]), // byte count does not match
         (&[0x10, 0, 0, 0x80, 0, 0], &[0x90, 3]),       // quantity 0x8000
-        (&[5, 0, 0, 0x12, 0x34], &[0x85, 3]),         // coil value not 0 / FF00
-        (&[6, 0, 0, 0, 80], &[0x86, 1]),              // settings locked
-        (&[5, 0, 3, 0xFF, 0], &[0x85, 2]),            // no such coil
+        (&[5, 0, 0, 0x12, 0x34], &[0x85, 3]),          // coil value not 0 / FF00
+        (&[6, 0, 0, 0, 80], &[0x86, 1]),               // settings locked
+        (&[5, 0, 3, 0xFF, 0], &[0x85, 2]),             // no such coil
     ];
     for (i, (req, want)) in cases.iter().enumerate() {
         let got = raw_once(&mut s, &mbap(i as u16, req)).await;
@@ -253,7 +253,8 @@ async fn sixty_four_clients_poll_without_error_or_loss() {
     for _ in 0..64 {
         let addr = f.addr;
         tasks.push(tokio::spawn(async move {
-            let mut ctx = timeout(T, tcp::connect(addr)).await.map_err(|_| "connect timeout")?.map_err(|_| "connect")?;
+            let mut ctx =
+                timeout(T, tcp::connect(addr)).await.map_err(|_| "connect timeout")?.map_err(|_| "connect")?;
             let (mut ok, mut last) = (0u32, 0u32);
             while Instant::now() < deadline {
                 let r = timeout(T, ctx.read_input_registers(0, INPUT_LEN)).await;
@@ -412,7 +413,7 @@ async fn mbpoll_reads_int16_and_float_and_writes_a_threshold() {
     }
     let f = start(|_| {}).await;
     f.snap.send_replace(snapshot(-0.4, 3)); // a negative thickness exercises int16
-    // `c = 0`: a write (mbpoll refuses -c when writing; the values follow the host).
+                                            // `c = 0`: a write (mbpoll refuses -c when writing; the values follow the host).
     let base = |t: &str, r: u16, c: u16| -> Vec<String> {
         let port = f.addr.port().to_string();
         let count = (c > 0).then(|| format!("-c{c}"));
@@ -456,7 +457,11 @@ async fn pymodbus_reads_every_block_and_gets_exceptions() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let venv = root.join(".venv/bin/python");
     let python = std::env::var("ICESIGHT_PYTHON").unwrap_or_else(|_| {
-        if venv.exists() { venv.display().to_string() } else { "python3".into() }
+        if venv.exists() {
+            venv.display().to_string()
+        } else {
+            "python3".into()
+        }
     });
     let f = start(|_| {}).await;
     let script = root.join("tests/clients/pymodbus_check.py").display().to_string();
@@ -479,4 +484,59 @@ async fn pymodbus_reads_every_block_and_gets_exceptions() {
     assert_eq!(v["device_id"]["1"], "icesight");
     assert_eq!(v["device_id"]["2"], env!("CARGO_PKG_VERSION"));
     assert_eq!((f.store.current().warning_threshold_mm, f.store.current().alarm_threshold_mm), (5.0, 9.0));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn rtu_over_a_pty_answers_own_unit_only_and_restarts() {
+    use tokio_serial::{SerialPort, SerialStream};
+    let (master, slave) = SerialStream::pair().expect("pty pair");
+    let path = slave.name().expect("pty slave has a path");
+    let dir = temp_dir("rtu");
+    let (store, _) = SettingsStore::open(&dir.join("settings.bin"), Settings::default());
+    let store = Arc::new(store);
+    let (_snap, rx) = watch::channel(snapshot(5.5, 1));
+    let (cmd_tx, _cmd_rx) = mpsc::channel(8);
+    let mut cfg = ModbusConfig::default();
+    cfg.tcp.enabled = false;
+    cfg.rtu.enabled = true;
+    cfg.rtu.path = path;
+    cfg.rtu.restart_delay_ms = 100;
+    let handles = ServerHandles { snapshot: rx, settings: Arc::clone(&store), commands: cmd_tx };
+    let _server = Server::spawn(&cfg, handles).await.expect("server starts");
+    tokio::time::sleep(Duration::from_millis(200)).await; // let it open the line
+
+    // Line noise first: 0xFF is no function code, and after 20 dropped bytes tokio-modbus's RTU
+    // server gives up with an error; the restart loop must bring it back.
+    let mut master = master;
+    master.write_all(&[0xFF; 64]).await.expect("noise");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let short = Duration::from_millis(500);
+    let mut ctx = rtu::attach_slave(master, Slave(1));
+    let mut answered = None;
+    for _ in 0..5 {
+        if let Ok(Ok(Ok(r))) = timeout(Duration::from_secs(1), ctx.read_input_registers(0, INPUT_LEN)).await {
+            answered = Some(r);
+            break;
+        }
+    }
+    let r = answered.expect("the server answers again after the noise");
+    assert_eq!(map::RADIAL_THICKNESS_MM.decode(&r), Some(5.5));
+    assert_eq!(
+        timeout(T, ctx.read_input_registers(0, 126)).await.expect("answered").expect("io"),
+        Err(ExceptionCode::IllegalDataValue)
+    );
+    // Another unit id: no answer.
+    ctx.set_slave(Slave(2));
+    assert!(timeout(short, ctx.read_input_registers(0, 1)).await.is_err(), "unit 2 must be ignored");
+    // Broadcast: executed, never answered.
+    ctx.set_slave(Slave(0));
+    assert!(timeout(short, ctx.write_single_coil(2, true)).await.is_err(), "broadcast must not be answered");
+    ctx.set_slave(Slave(1));
+    let w = timeout(T, ctx.write_single_register(8, 5)).await.expect("answered").expect("io");
+    assert_eq!(w, Ok(()), "broadcast unlock took effect; unit id becomes 5");
+    assert_eq!(store.current().unit_id, 5);
+    ctx.set_slave(Slave(5));
+    let r = timeout(T, ctx.read_holding_registers(8, 1)).await.expect("answered").expect("io");
+    assert_eq!(r, Ok(vec![5]), "the new unit id applies at once");
+    drop(slave);
 }

@@ -36,9 +36,7 @@ pub struct AlarmMachine {
 pub(crate) fn candidate(current: IceLevel, t_mm: f64, th: &Thresholds) -> IceLevel {
     if t_mm >= th.alarm_mm || (current == IceLevel::Alarm && t_mm >= th.alarm_mm - th.hysteresis_mm) {
         IceLevel::Alarm
-    } else if t_mm >= th.warning_mm
-        || (current >= IceLevel::Warning && t_mm >= th.warning_mm - th.hysteresis_mm)
-    {
+    } else if t_mm >= th.warning_mm || (current >= IceLevel::Warning && t_mm >= th.warning_mm - th.hysteresis_mm) {
         IceLevel::Warning
     } else {
         IceLevel::Normal
@@ -164,9 +162,7 @@ impl AlarmMachine {
             (None, IceLevel::Warning) => AlarmLevel::Warning,
             (None, IceLevel::Normal) => AlarmLevel::Normal,
         };
-        let rate = self
-            .rate
-            .rate_mm_per_h(usize::from(self.cfg.rate_min_samples), self.cfg.rate_min_span_s);
+        let rate = self.rate.rate_mm_per_h(usize::from(self.cfg.rate_min_samples), self.cfg.rate_min_span_s);
         let time_to_alarm_h = match (rate, self.rate.latest_mm()) {
             (Some(r), Some(latest)) if alarm_mm.is_finite() => time_to_threshold_h(latest, alarm_mm, r),
             _ => None,

@@ -103,7 +103,7 @@ pub fn time_to_threshold_h(latest_mm: f64, alarm_mm: f64, rate_mm_per_h: f64) ->
     if latest_mm >= alarm_mm {
         return Some(0.0);
     }
-    if !(rate_mm_per_h > 0.0) {
+    if rate_mm_per_h.is_nan() || rate_mm_per_h <= 0.0 {
         return None;
     }
     let h = (alarm_mm - latest_mm) / rate_mm_per_h;

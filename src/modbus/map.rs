@@ -244,10 +244,7 @@ pub fn markdown() -> String {
 
 /// One line per point, `table address type name`: the golden form checked in as `map.golden`.
 pub fn golden_listing() -> String {
-    ALL_POINTS
-        .iter()
-        .map(|p| format!("{} {} {} {}\n", p.table.name(), p.address, p.kind.name(), p.name))
-        .collect()
+    ALL_POINTS.iter().map(|p| format!("{} {} {} {}\n", p.table.name(), p.address, p.kind.name(), p.name)).collect()
 }
 
 #[cfg(test)]

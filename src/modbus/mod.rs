@@ -7,6 +7,7 @@
 
 pub mod map;
 mod pdu;
+#[rustfmt::skip] // one line per point, like the table it renders
 mod points;
 pub mod rtu;
 pub mod service;
@@ -129,7 +130,7 @@ pub struct RtuConfig {
     pub enabled: bool,
     /// Serial device path.
     pub path: String,
-    /// Baud rate; 19200 is the Modbus serial default (§2.5.1).
+    /// Baud rate; 19200 is the default of the Modbus serial line specification.
     pub baud: u32,
     /// Parity; even is the Modbus serial default.
     pub parity: Parity,

@@ -13,7 +13,7 @@ use super::service::{MAX_READ_BITS, MAX_READ_REGISTERS, MAX_WRITE_BITS, MAX_WRIT
 /// MEI type of Read Device Identification (FC 43 / 14).
 const MEI_READ_DEVICE_ID: u8 = 0x0E;
 
-/// Largest PDU (function code + data) in either direction (MODBUS over serial line §2.5.1).
+/// Largest PDU (function code + data) in either direction (Modbus application protocol §4.1).
 pub const MAX_PDU_LEN: usize = 253;
 
 fn be(b: &[u8], i: usize) -> Result<u16, ExceptionCode> {
@@ -133,7 +133,9 @@ fn encode_ok(r: &Response, out: &mut Vec<u8>) {
             out.extend_from_slice(&a.to_be_bytes());
             out.extend_from_slice(if *v { &[0xFF, 0x00] } else { &[0x00, 0x00] });
         }
-        Response::WriteSingleRegister(a, v) | Response::WriteMultipleCoils(a, v) | Response::WriteMultipleRegisters(a, v) => {
+        Response::WriteSingleRegister(a, v)
+        | Response::WriteMultipleCoils(a, v)
+        | Response::WriteMultipleRegisters(a, v) => {
             out.push(match r {
                 Response::WriteSingleRegister(..) => 0x06,
                 Response::WriteMultipleCoils(..) => 0x0F,

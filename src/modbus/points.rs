@@ -2,6 +2,8 @@
 
 use super::map::{Access, Kind, Point, Table};
 
+// One argument per column of the rendered table: a struct literal per point would be longer.
+#[allow(clippy::too_many_arguments)]
 const fn p(
     name: &'static str,
     table: Table,

@@ -222,13 +222,11 @@ impl ModbusService {
 
 /// FC 43 / MEI 14: basic objects 0–2 (vendor, product code, version) and regular 4 (product name).
 pub fn device_identification(code: ReadCode, object: u8) -> Result<Response, ExceptionCode> {
-    let objects: [(u8, &str); 4] =
-        [(0, VENDOR), (1, PRODUCT_CODE), (2, env!("CARGO_PKG_VERSION")), (4, PRODUCT_NAME)];
+    let objects: [(u8, &str); 4] = [(0, VENDOR), (1, PRODUCT_CODE), (2, env!("CARGO_PKG_VERSION")), (4, PRODUCT_NAME)];
     let obj = |id: u8, v: &str| DeviceIdObject { id, value: Bytes::copy_from_slice(v.as_bytes()) };
     let device_id_objects: Vec<DeviceIdObject> = match code {
         ReadCode::Specific => {
-            let (id, v) =
-                objects.iter().find(|(id, _)| *id == object).ok_or(ExceptionCode::IllegalDataAddress)?;
+            let (id, v) = objects.iter().find(|(id, _)| *id == object).ok_or(ExceptionCode::IllegalDataAddress)?;
             vec![obj(*id, v)]
         }
         _ => {

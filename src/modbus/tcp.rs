@@ -6,6 +6,8 @@
 //! single PDU byte is read (into a fixed 253-byte buffer), and a malformed PDU is answered with
 //! an exception. Only a broken MBAP header (protocol id ≠ 0, length outside 2..=cap) or a
 //! timeout closes the connection, since the stream cannot be resynchronised after it.
+//! Every unit id is answered on TCP and echoed back: the IP address selects the device, and the
+//! unit id only matters behind a gateway, which this is not.
 
 use std::io;
 use std::net::SocketAddr;
@@ -108,8 +110,6 @@ async fn connection(mut s: TcpStream, peer: SocketAddr, svc: &ModbusService, cfg
         encode_response(req[0] & 0x7F, &result, &mut out);
         let len = (out.len() - 6) as u16;
         out[4..6].copy_from_slice(&len.to_be_bytes());
-        timeout(frame, s.write_all(&out))
-            .await
-            .map_err(|_| io::Error::new(io::ErrorKind::TimedOut, "write"))??;
+        timeout(frame, s.write_all(&out)).await.map_err(|_| io::Error::new(io::ErrorKind::TimedOut, "write"))??;
     }
 }
