@@ -558,7 +558,7 @@ impl Board {
         let _ = writeln!(s, "measure    every {} s, bare conductor {} mm, ice {} kg/m³", m.interval_s, m.bare_diameter_mm, m.ice_density_kg_m3);
         let _ = writeln!(s, "alarm      {}", inline(&self.alarm));
         let _ = writeln!(s, "modbus     {}", inline(&self.modbus));
-        let _ = writeln!(s, "pipeline   {}", inline(&self.pipeline));
+        let _ = writeln!(s, "pipeline   {}", stages(&self.pipeline));
         let _ = writeln!(s, "paths      settings {}, diagnostics {}", self.paths.settings.display(), self.paths.diagnostics_dir.display());
         let _ = writeln!(s, "memory     image buffers ~{} MB of {} MB budget", needed.div_ceil(1_000_000), b.memory_budget_mb);
         let _ = writeln!(s, "opencv     threads {threads}{}", if std::env::var_os(OPENCV_THREADS_ENV).is_some() { format!(" (from {OPENCV_THREADS_ENV})") } else { String::new() });
@@ -579,6 +579,25 @@ fn inline(t: &toml::Table) -> String {
     }
     let mut out = Vec::new();
     walk("", t, &mut out);
+    if out.is_empty() {
+        "(defaults)".to_string()
+    } else {
+        out.join(", ")
+    }
+}
+
+/// The stages of a raw `[pipeline]` section with their `enabled` flags: `crop on, enhance off`.
+fn stages(t: &toml::Table) -> String {
+    let mut out: Vec<String> = Vec::new();
+    for (k, v) in t {
+        match v {
+            toml::Value::Table(sub) => match sub.get("enabled").and_then(toml::Value::as_bool) {
+                Some(on) => out.push(format!("{k} {}", if on { "on" } else { "off" })),
+                None => out.push(k.clone()),
+            },
+            other => out.push(format!("{k} = {other}")),
+        }
+    }
     if out.is_empty() {
         "(defaults)".to_string()
     } else {

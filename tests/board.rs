@@ -238,3 +238,34 @@ fn check_compares_the_calibration_with_each_eye() {
     std::fs::remove_file(&cal).expect("rm calib");
     assert!(matches!(Board::load(&p).expect("board").check(), Err(BoardError::Calibration { .. })));
 }
+
+#[test]
+fn raw_sections_fit_the_typed_configs() {
+    use icesight::{alarm::AlarmConfig, modbus::ModbusConfig, pipeline::PipelineConfig};
+    for name in ["sim.toml", "rpi4-usb-sbs.toml", "rpi4-two-cam.toml"] {
+        let b = Board::load(&boards_dir().join(name)).expect("board");
+        let alarm: AlarmConfig = toml::Value::Table(b.alarm.clone()).try_into().unwrap_or_else(|e| panic!("{name} [alarm]: {e}"));
+        alarm.validate().unwrap_or_else(|e| panic!("{name} [alarm]: {e}"));
+        let modbus: ModbusConfig = toml::Value::Table(b.modbus.clone()).try_into().unwrap_or_else(|e| panic!("{name} [modbus]: {e}"));
+        modbus.validate().unwrap_or_else(|e| panic!("{name} [modbus]: {e}"));
+        let pipeline: PipelineConfig = toml::Value::Table(b.pipeline.clone()).try_into().unwrap_or_else(|e| panic!("{name} [pipeline]: {e}"));
+        pipeline.validate().unwrap_or_else(|e| panic!("{name} [pipeline]: {e}"));
+    }
+}
+
+#[test]
+fn base_pipeline_is_the_icesight_preset() {
+    use icesight::pipeline::{Method, PipelineConfig};
+    let sim = Board::embedded_default().expect("sim");
+    let p: PipelineConfig = toml::Value::Table(sim.pipeline).try_into().expect("[pipeline]");
+    assert_eq!(p, PipelineConfig::preset(Method::Icesight), "boards/base.toml [pipeline] is out of date with the preset");
+}
+
+#[test]
+fn sim_board_checks_against_the_bundled_fixture() {
+    // cargo runs integration tests in the package root, where the sim board's relative paths point.
+    let b = Board::load(&boards_dir().join("sim.toml")).expect("sim");
+    let report = b.check().unwrap_or_else(|e| panic!("{e}"));
+    let text = report.to_string();
+    assert!(text.contains("fixtures/lab-1/calib.yml: 1280x960 px"), "{text}");
+}
