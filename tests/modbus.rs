@@ -540,3 +540,22 @@ async fn rtu_over_a_pty_answers_own_unit_only_and_restarts() {
     assert_eq!(r, Ok(vec![5]), "the new unit id applies at once");
     drop(slave);
 }
+
+#[test]
+fn board_sections_deserialize_into_the_configs() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("boards");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).expect("boards/").flatten() {
+        let text = std::fs::read_to_string(entry.path()).expect("read board");
+        let board: toml::Table = toml::from_str(&text).expect("board is TOML");
+        let section = |k: &str| board.get(k).cloned().unwrap_or(toml::Value::Table(toml::Table::new()));
+        let alarm: AlarmConfig = section("alarm").try_into().expect("[alarm] matches AlarmConfig");
+        let modbus: ModbusConfig = section("modbus").try_into().expect("[modbus] matches ModbusConfig");
+        assert!(alarm.validate().is_ok() && modbus.validate().is_ok(), "{:?}", entry.path());
+        assert!(modbus.default_settings(&alarm).validate().is_ok());
+        seen += 1;
+    }
+    assert!(seen > 0);
+    let bad: Result<ModbusConfig, _> = toml::from_str("[tcp]\nprot = 502\n");
+    assert!(bad.is_err(), "unknown keys are rejected");
+}

@@ -222,7 +222,9 @@ pub fn markdown() -> String {
     let mut s = String::from(
         "Addresses are 0-based. 32-bit values (`u32`, `f32`) use two registers, high word first, \
          read in one request. Engineering value = raw × scale. Not available: `0xFFFF` (u16), \
-         `0x7FFF` (i16), `0xFFFFFFFF` (u32), NaN (f32).\n\n\
+         `0x7FFF` (i16), `0xFFFFFFFF` (u32), NaN (f32). Holding registers accept writes only while \
+         the `settings_unlock` coil is on (else exception 01); an invalid value is refused with 03 and \
+         nothing changes; a write is persisted before it is answered.\n\n\
          | name | table | address | type | scale | unit | access | description |\n\
          |---|---|---|---|---|---|---|---|\n",
     );
