@@ -3,7 +3,11 @@
 mod common;
 
 mod calib;
+mod measure;
 mod synth;
 
 mod alarm;
 mod modbus;
+
+mod board;
+mod cross;

@@ -1,5 +1,6 @@
 //! The command line: one file per subcommand; `main.rs` only parses and reports.
 
+pub mod measure;
 pub mod simulate;
 pub mod synth;
 
@@ -43,6 +44,8 @@ pub struct Cli {
 pub enum Command {
     /// Render a calibrated stereo scene of an iced conductor with exact ground truth.
     Synth(synth::SynthArgs),
+    /// Measure the iced conductor on one stereo pair.
+    Measure(measure::MeasureArgs),
     /// Run the device loop on stored pairs (host simulation mode).
     Simulate(simulate::SimulateArgs),
 }
@@ -52,5 +55,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Synth(a) => synth::run(&a),
         Command::Simulate(a) => simulate::run(&a),
+        Command::Measure(a) => measure::run(&a),
     }
 }

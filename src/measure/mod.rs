@@ -1,6 +1,35 @@
 //! Conductor location, silhouette edges, diameter, ice thickness and load, with uncertainty and quality.
 
+pub mod cylinder;
+pub mod edges;
+pub mod locate;
+mod run;
+pub mod texture;
+pub mod thickness;
+
+pub use run::{measure_rectified, Details, MeasureConfig, Workspace};
+
 use serde::{Deserialize, Serialize};
+
+/// What stops a measurement; each maps to a [`Reason`].
+#[derive(Debug, thiserror::Error)]
+pub enum MeasureError {
+    /// No pair of long parallel edges in the image.
+    #[error("conductor not found")]
+    ConductorNotFound,
+    /// Too few stations with both edges.
+    #[error("silhouette edges found at only {stations} stations")]
+    EdgesNotFound {
+        /// Stations with both edges.
+        stations: usize,
+    },
+    /// The image cannot be used as given.
+    #[error("{0}")]
+    Input(String),
+    /// OpenCV failed.
+    #[error("opencv: {0}")]
+    OpenCv(#[from] opencv::Error),
+}
 
 /// How far a number can be trusted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -95,6 +95,37 @@ impl Rectifier {
         (self.p2[(i, 3)] / self.p2[(i, i)]).abs()
     }
 
+    /// Left rectified projection matrix (3×4): the rectified left frame is the reference frame.
+    pub fn p1(&self) -> &Matrix3x4<f64> {
+        &self.p1
+    }
+
+    /// Right rectified projection matrix (3×4), mapping rectified-left-frame points to right pixels.
+    pub fn p2(&self) -> &Matrix3x4<f64> {
+        &self.p2
+    }
+
+    /// The right camera centre in the rectified left frame (m).
+    pub fn right_centre_rectified(&self) -> Point3<f64> {
+        Point3::new(-self.p2[(0, 3)] / self.p2[(0, 0)], -self.p2[(1, 3)] / self.p2[(1, 1)], 0.0)
+    }
+
+    /// Triangulates a rectified match in the rectified left frame (m); `None` for disparity ≤ 0.
+    pub fn triangulate_rectified(&self, left: (f64, f64), right: (f64, f64)) -> Option<Point3<f64>> {
+        let d = self.disparity(left, right);
+        if d <= 1e-9 {
+            return None;
+        }
+        let (f, fy) = (self.p1[(0, 0)], self.p1[(1, 1)]);
+        let z = f * self.baseline_m() / d;
+        Some(Point3::new((left.0 - self.p1[(0, 2)]) * z / f, (left.1 - self.p1[(1, 2)]) * z / fy, z))
+    }
+
+    /// Rotates a rectified-left-frame point into the left camera frame.
+    pub fn rectified_to_left(&self, p: &Point3<f64>) -> Point3<f64> {
+        Point3::from(self.r1.transpose() * p.coords)
+    }
+
     /// Remaps both images into the rectified frame; outputs are reused when size and type match.
     pub fn remap_pair(&self, left: &Mat, right: &Mat, out_left: &mut Mat, out_right: &mut Mat) -> Result<(), StereoError> {
         for img in [left, right] {
@@ -158,14 +189,7 @@ impl Rectifier {
 
     /// Triangulates a rectified match into the left camera frame (m).
     pub fn triangulate(&self, left: (f64, f64), right: (f64, f64)) -> Option<Point3<f64>> {
-        let d = self.disparity(left, right);
-        if d <= 1e-9 {
-            return None;
-        }
-        let f = self.focal_px();
-        let z = f * self.baseline_m() / d;
-        let rect = Vector3::new((left.0 - self.p1[(0, 2)]) * z / f, (left.1 - self.p1[(1, 2)]) * z / self.p1[(1, 1)], z);
-        Some(Point3::from(self.r1.transpose() * rect))
+        self.triangulate_rectified(left, right).map(|p| self.rectified_to_left(&p))
     }
 
     /// The ray (left camera frame, unit) through a left rectified pixel.

@@ -1,0 +1,101 @@
+//! `icesight measure`: one stereo pair, one measurement.
+
+use crate::calib::StereoCalib;
+use crate::measure::{measure_rectified, MeasureConfig, Workspace};
+use crate::stereo::Rectifier;
+use opencv::core::Mat;
+use opencv::prelude::*;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `icesight measure`.
+#[derive(Debug, clap::Args)]
+pub struct MeasureArgs {
+    /// Stereo calibration (FileStorage YAML, its folder, or the compact .bin form).
+    #[arg(long)]
+    pub calib: PathBuf,
+    /// Left image.
+    pub left: PathBuf,
+    /// Right image.
+    pub right: PathBuf,
+    /// Bare conductor diameter d in mm [default: 28.1, ACSR Drake].
+    #[arg(long)]
+    pub bare_diameter_mm: Option<f64>,
+    /// Ice density in kg/m³ [default: 900, glaze].
+    #[arg(long)]
+    pub ice_density: Option<f64>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn read_image(p: &PathBuf) -> Result<Mat, super::CliError> {
+    let bytes = std::fs::read(p).map_err(|e| super::CliError::Input(format!("{}: {e}", p.display())))?;
+    let m = opencv::imgcodecs::imdecode(&opencv::core::Vector::<u8>::from_slice(&bytes), opencv::imgcodecs::IMREAD_COLOR)
+        .map_err(|e| super::CliError::Input(format!("{}: {e}", p.display())))?;
+    if m.empty() {
+        return Err(super::CliError::Input(format!("{}: not a readable image", p.display())));
+    }
+    Ok(m)
+}
+
+/// Measures one pair and prints the result.
+pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
+    let input = super::CliError::Input;
+    let calib = StereoCalib::load(&args.calib).map_err(|e| input(format!("{}: {e}", args.calib.display())))?;
+    let left = read_image(&args.left)?;
+    let right = read_image(&args.right)?;
+    if left.size().ok() != right.size().ok() {
+        return Err(input(format!("{} and {} differ in size", args.left.display(), args.right.display())));
+    }
+    let mut cfg = MeasureConfig::default();
+    if let Some(d) = args.bare_diameter_mm {
+        cfg.bare_diameter_mm = d;
+    }
+    if let Some(r) = args.ice_density {
+        cfg.ice_density_kg_m3 = r;
+    }
+    let t0 = Instant::now();
+    let rect = Rectifier::new(&calib, left.cols() as u32, left.rows() as u32);
+    let (m, details, rect_ms, rect) = match rect {
+        Ok(rect) => {
+            let (mut rl, mut rr) = (Mat::default(), Mat::default());
+            rect.remap_pair(&left, &right, &mut rl, &mut rr).map_err(|e| super::CliError::Internal(e.to_string()))?;
+            let rect_ms = t0.elapsed().as_secs_f64() * 1e3;
+            let (m, d) = measure_rectified(&mut Workspace::default(), &rect, &rl, &rr, &[], &cfg);
+            (m, d, rect_ms, Some(rect))
+        }
+        Err(_) => (crate::measure::Measurement::invalid(crate::measure::Reason::CalibrationMismatch), Default::default(), 0.0, None),
+    };
+    let mut timings = serde_json::Map::new();
+    timings.insert("rectify".into(), rect_ms.into());
+    for (k, v) in &details.timings_ms {
+        timings.insert((*k).into(), (*v).into());
+    }
+    let matches: Vec<[f64; 4]> = match &rect {
+        Some(r) => details
+            .texture
+            .iter()
+            .map(|(m, _)| {
+                let (xl, yl) = r.left_to_input(m[0], m[1]);
+                let (xr, yr) = r.right_to_input(m[2], m[3]);
+                [xl, yl, xr, yr]
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    if args.json {
+        let mut v = serde_json::to_value(&m).map_err(|e| super::CliError::Internal(e.to_string()))?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("timings_ms".into(), timings.into());
+            o.insert("matches".into(), serde_json::json!(matches));
+        }
+        println!("{v}");
+    } else {
+        println!(
+            "diameter {:.2} ± {:.2} mm, radial ice {:.2} mm, load {:.3} kg/m, distance {:.4} m, quality {:?} ({:?}), {} matches, {} stations",
+            m.diameter_mm, m.diameter_sigma_mm, m.radial_thickness_mm, m.ice_load_kg_per_m, m.distance_m, m.quality, m.reason, m.matches_used, m.stations_used
+        );
+    }
+    Ok(())
+}

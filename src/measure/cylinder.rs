@@ -1,0 +1,235 @@
+//! The cylinder from tangent planes and surface points, by weighted Gauss–Newton.
+//!
+//! Each silhouette line back-projects to a plane through its camera centre tangent to the
+//! cylinder: the axis is parallel to every such plane and lies at distance r from it. Four planes
+//! (two per camera) fix axis and radius when the baseline is not parallel to the axis (vertical
+//! rig). With a horizontal baseline and a near-horizontal line the two cameras' planes nearly
+//! coincide, so the range along the viewing direction comes from triangulated ice texture: each
+//! surface point lies at distance r from the axis. Both kinds of residual enter one weighted
+//! least-squares problem, each weighted by its own measured scatter, so the solver uses whichever
+//! the geometry makes informative; the covariance of that fit is the reported uncertainty.
+
+use nalgebra::{Matrix3, Point3, Vector2, Vector3, Vector4};
+
+/// A tangent plane `n · X + d = 0` (|n| = 1) with its side and uncertainty.
+#[derive(Debug, Clone, Copy)]
+pub struct TangentPlane {
+    /// Plane coefficients (n, d) in the rectified left frame (m).
+    pub plane: Vector4<f64>,
+    /// A direction from the plane's camera centre into the band (any point on the ray through
+    /// the band's centre minus the centre): tells on which side of the plane the axis lies.
+    pub inward: Vector3<f64>,
+    /// 1σ position uncertainty of the plane at the conductor (m).
+    pub sigma_m: f64,
+}
+
+/// The fitted cylinder.
+#[derive(Debug, Clone, Copy)]
+pub struct CylinderFit {
+    /// A point on the axis: the foot of the perpendicular from the left camera centre (m).
+    pub axis_point: Point3<f64>,
+    /// Unit axis direction.
+    pub axis_dir: Vector3<f64>,
+    /// Radius (m).
+    pub radius_m: f64,
+    /// 1σ of the radius (m).
+    pub radius_sigma_m: f64,
+    /// 1σ of the distance from the left camera centre to the axis (m).
+    pub distance_sigma_m: f64,
+    /// Surface points given weight after robust reweighting.
+    pub points_used: usize,
+    /// Robust scatter of the point residuals (m).
+    pub point_sigma_m: f64,
+}
+
+/// Why the cylinder could not be fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FitFailure {
+    /// Fewer than two planes, or planes that do not share a direction.
+    BadPlanes,
+    /// Too few surface points for a rig whose planes cannot fix the range.
+    TooFewPoints,
+    /// The normal equations are singular (degenerate geometry).
+    Degenerate,
+}
+
+/// Fits the cylinder. Planes and points are in the rectified left frame (m).
+pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -> Result<CylinderFit, FitFailure> {
+    if planes.len() < 2 {
+        return Err(FitFailure::BadPlanes);
+    }
+    // Axis direction: the direction most nearly parallel to every plane.
+    let mut m = Matrix3::zeros();
+    for p in planes {
+        let n = p.plane.xyz();
+        m += n * n.transpose();
+    }
+    let eig = m.symmetric_eigen();
+    let (imin, _) = eig.eigenvalues.iter().enumerate().fold((0, f64::INFINITY), |b, (i, &v)| if v < b.1 { (i, v) } else { b });
+    let mut a: Vector3<f64> = eig.eigenvectors.column(imin).into_owned();
+    if a.x < 0.0 {
+        a = -a;
+    }
+    let e1 = if a.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let e1 = (e1 - a * e1.dot(&a)).normalize();
+    let e2 = a.cross(&e1);
+    let to2 = |v: &Vector3<f64>| Vector2::new(v.dot(&e1), v.dot(&e2));
+    // 2D lines: m·q + c = s·r.
+    let mut lines = Vec::with_capacity(planes.len());
+    for p in planes {
+        let n2 = to2(&p.plane.xyz());
+        let norm = n2.norm();
+        if norm < 0.5 {
+            return Err(FitFailure::BadPlanes);
+        }
+        let s = if n2.dot(&to2(&p.inward)) >= 0.0 { 1.0 } else { -1.0 };
+        lines.push((n2 / norm, p.plane.w / norm, s, p.sigma_m.max(1e-7)));
+    }
+    let q2: Vec<Vector2<f64>> = points.iter().map(|p| to2(&p.coords)).collect();
+
+    // Initial guess from the first camera's two planes (through the origin) and the points.
+    let (m1, _, s1, _) = lines[0];
+    let (m2, _, s2, _) = lines[1];
+    let b = (m1 * s1 + m2 * s2).normalize();
+    let sin_a = (s1 * m1.dot(&b)).clamp(1e-6, 0.999);
+    let cos2 = 1.0 - sin_a * sin_a;
+    let mut rhos: Vec<f64> = q2
+        .iter()
+        .map(|q| {
+            let qb = q.dot(&b);
+            (qb + (qb * qb - cos2 * q.norm_squared()).max(0.0).sqrt()) / cos2
+        })
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .collect();
+    let mut x = if rhos.len() >= min_points.max(3) {
+        let rho = median(&mut rhos);
+        Vector3::new(rho * b.x, rho * b.y, rho * sin_a)
+    } else if lines.len() >= 3 {
+        // Linear solve of the planes alone.
+        let mut ata = Matrix3::zeros();
+        let mut atb = Vector3::zeros();
+        for (m, c, s, sig) in &lines {
+            let row = Vector3::new(m.x, m.y, -s) / *sig;
+            ata += row * row.transpose();
+            atb += row * (-c / sig);
+        }
+        ata.try_inverse().ok_or(FitFailure::Degenerate)? * atb
+    } else {
+        return Err(FitFailure::TooFewPoints);
+    };
+    if rhos.len() < min_points && planes.len() < 4 {
+        return Err(FitFailure::TooFewPoints);
+    }
+
+    // Robust scale of the point residuals at the initial guess.
+    let resid = |x: &Vector3<f64>, q: &Vector2<f64>| (Vector2::new(x.x, x.y) - q).norm() - x.z;
+    let mut abs_res: Vec<f64> = q2.iter().map(|q| resid(&x, q).abs()).collect();
+    let point_sigma = if abs_res.is_empty() { 1.0 } else { (1.4826 * median(&mut abs_res)).max(1e-5) };
+    let huber = 2.0 * point_sigma;
+    let mut normal = Matrix3::zeros();
+    let mut used = 0;
+    for _ in 0..15 {
+        normal = Matrix3::zeros();
+        let mut g = Vector3::zeros();
+        for (m, c, s, sig) in &lines {
+            let r = (m.dot(&Vector2::new(x.x, x.y)) + c - s * x.z) / sig;
+            let j = Vector3::new(m.x, m.y, -s) / *sig;
+            normal += j * j.transpose();
+            g += j * r;
+        }
+        used = 0;
+        for q in &q2 {
+            let d = Vector2::new(x.x, x.y) - q;
+            let dist = d.norm().max(1e-12);
+            let r = dist - x.z;
+            let w = if r.abs() <= huber { 1.0 } else if r.abs() < 6.0 * huber { huber / r.abs() } else { 0.0 };
+            if w == 0.0 {
+                continue;
+            }
+            used += 1;
+            let j = Vector3::new(d.x / dist, d.y / dist, -1.0) / point_sigma;
+            normal += j * j.transpose() * w;
+            g += j * (r / point_sigma) * w;
+        }
+        let step = normal.try_inverse().ok_or(FitFailure::Degenerate)? * g;
+        x -= step;
+        if step.norm() < 1e-10 {
+            break;
+        }
+    }
+    let cov = normal.try_inverse().ok_or(FitFailure::Degenerate)?;
+    let q = Vector2::new(x.x, x.y);
+    let dist_dir = Vector2::new(x.x, x.y).normalize();
+    let dist_var = dist_dir.x * dist_dir.x * cov[(0, 0)] + 2.0 * dist_dir.x * dist_dir.y * cov[(0, 1)] + dist_dir.y * dist_dir.y * cov[(1, 1)];
+    if !(x.z > 0.0) || !cov[(2, 2)].is_finite() {
+        return Err(FitFailure::Degenerate);
+    }
+    Ok(CylinderFit {
+        axis_point: Point3::from(e1 * q.x + e2 * q.y),
+        axis_dir: a,
+        radius_m: x.z,
+        radius_sigma_m: cov[(2, 2)].max(0.0).sqrt(),
+        distance_sigma_m: dist_var.max(0.0).sqrt(),
+        points_used: used,
+        point_sigma_m: point_sigma,
+    })
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tangent_planes_from(centre: Point3<f64>, axis_p: Point3<f64>, a: Vector3<f64>, r: f64) -> [TangentPlane; 2] {
+        // Two planes through `centre` containing direction a and tangent to the cylinder.
+        let w = axis_p - centre;
+        let perp = w - a * w.dot(&a);
+        let d = perp.norm();
+        let u = perp / d;
+        let v = a.cross(&u);
+        let sa = r / d;
+        let ca = (1.0 - sa * sa).sqrt();
+        [1.0, -1.0].map(|sgn| {
+            let n = (u * sa * -1.0 + v * ca * sgn).normalize();
+            let n = if n.dot(&perp) > 0.0 { -n } else { n };
+            let n = n * 1.0;
+            TangentPlane { plane: Vector4::new(n.x, n.y, n.z, -n.dot(&centre.coords)), inward: perp, sigma_m: 1e-5 }
+        })
+    }
+
+    #[test]
+    fn four_planes_of_a_vertical_rig_fix_the_radius_without_points() {
+        let (axis_p, a, r) = (Point3::new(0.0, 0.01, 1.5), Vector3::new(1.0, 0.02, 0.1).normalize(), 0.041);
+        let mut planes = tangent_planes_from(Point3::origin(), axis_p, a, r).to_vec();
+        planes.extend(tangent_planes_from(Point3::new(0.0, 0.2, 0.0), axis_p, a, r));
+        let f = fit(&planes, &[], 20).expect("fit");
+        assert!((f.radius_m - r).abs() < 1e-6, "radius {}", f.radius_m);
+    }
+
+    #[test]
+    fn horizontal_rig_uses_surface_points_for_range() {
+        let (axis_p, a, r) = (Point3::new(0.0, 0.0, 1.2), Vector3::x(), 0.041);
+        let mut planes = tangent_planes_from(Point3::origin(), axis_p, a, r).to_vec();
+        planes.extend(tangent_planes_from(Point3::new(0.12, 0.0, 0.0), axis_p, a, r));
+        let mut rng = crate::synth::Rng::new(1);
+        let pts: Vec<Point3<f64>> = (0..200)
+            .map(|i| {
+                let ang = rng.range(-1.0, 1.0);
+                let p = Point3::new(i as f64 * 0.004 - 0.4, -r * ang.sin(), 1.2 - r * ang.cos() + 0.003 * rng.normal());
+                if i % 10 == 0 { Point3::new(p.x, p.y, p.z - 0.3) } else { p }
+            })
+            .collect();
+        let f = fit(&planes, &pts, 20).expect("fit");
+        assert!((f.radius_m - r).abs() < 2e-4, "radius {} vs {r}", f.radius_m);
+        assert!(f.radius_sigma_m < 2e-4 && f.radius_sigma_m > 1e-6, "sigma {}", f.radius_sigma_m);
+        assert!(f.points_used < 190, "outliers kept: {}", f.points_used);
+    }
+}

@@ -1,0 +1,201 @@
+//! Silhouette edges with subpixel precision at stations along the conductor axis.
+//!
+//! At each station the intensity profile across the band is sampled (averaged over a few pixels
+//! along the axis); each edge is first found as the gradient maximum, then placed where the profile
+//! crosses the local mid-level between straight-line fits of the inside and outside levels. On a
+//! box-filtered (supersampled or blurred) step that crossing is the true edge even when shading
+//! varies inside, which a gradient peak is not.
+
+use super::locate::{Band, Gray, Line};
+use super::MeasureError;
+
+/// Settings of the edge search (px unless named otherwise).
+#[derive(Debug, Clone, Copy)]
+pub struct EdgeParams {
+    /// Distance between stations along the axis (px).
+    pub station_step_px: f64,
+    /// How far each edge may lie from the located band's edge (px).
+    pub search_px: f64,
+    /// Smallest inside–outside contrast accepted (grey levels).
+    pub min_contrast: f64,
+    /// Half-length of the averaging along the axis (samples at ±1..this px).
+    pub along_half_px: i32,
+}
+
+impl Default for EdgeParams {
+    fn default() -> Self {
+        EdgeParams { station_step_px: 6.0, search_px: 5.0, min_contrast: 8.0, along_half_px: 2 }
+    }
+}
+
+/// One silhouette edge: its subpixel points and the straight line fitted through them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeFit {
+    /// The fitted line.
+    pub line: Line,
+    /// The accepted subpixel edge points (px).
+    pub points: Vec<(f64, f64)>,
+    /// RMS distance of the points from the line (px).
+    pub rms_px: f64,
+    /// Systematic uncertainty of the line's position (px): where the ice inside is textured
+    /// about as strongly as it contrasts with the background, stations are found only where
+    /// the texture happens to help, which shifts the line; half the median texture-to-contrast
+    /// ratio over the stations bounds that shift (checked against exact scenes in the tests).
+    pub systematic_px: f64,
+}
+
+/// Both silhouettes of the conductor in one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Silhouette {
+    /// The edge on the negative side of the axis normal.
+    pub a: EdgeFit,
+    /// The edge on the positive side.
+    pub b: EdgeFit,
+    /// Stations where both edges were found.
+    pub stations: usize,
+}
+
+/// Finds both silhouette edges along the band.
+pub fn find_edges(img: &Gray, band: &Band, p: &EdgeParams) -> Result<Silhouette, MeasureError> {
+    let (nx, ny) = band.axis.normal();
+    let (tx, ty) = band.axis.direction();
+    let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
+    let h = band.half_width_px;
+    let reach = h * 1.6 + p.search_px + 7.0;
+    let diag = ((img.width * img.width + img.height * img.height) as f64).sqrt();
+    let (mut pa, mut pb) = (Vec::new(), Vec::new());
+    let (mut ra, mut rb) = (Vec::new(), Vec::new());
+    let mut stations = 0;
+    let mut profile = Vec::new();
+    let mut s = -diag;
+    while s < diag {
+        let (cx, cy) = (x0 + s * tx, y0 + s * ty);
+        s += p.station_step_px;
+        // Profile across the band at 0.5 px steps, averaged along the axis.
+        profile.clear();
+        let n = (2.0 * reach / 0.5) as usize + 1;
+        let mut complete = true;
+        for i in 0..n {
+            let o = -reach + 0.5 * i as f64;
+            let mut acc = 0.0;
+            for k in -p.along_half_px..=p.along_half_px {
+                match img.sample(cx + k as f64 * tx + o * nx, cy + k as f64 * ty + o * ny) {
+                    Some(v) => acc += v,
+                    None => complete = false,
+                }
+            }
+            profile.push(acc / (2 * p.along_half_px + 1) as f64);
+        }
+        if !complete {
+            continue;
+        }
+        // Expected offsets of the two edges at this station (they need not be parallel).
+        let ha = band.edge_a.distance(cx, cy);
+        let hb = band.edge_b.distance(cx, cy);
+        let ea = edge_in_profile(&profile, reach, -ha, p, -1.0);
+        let eb = edge_in_profile(&profile, reach, -hb, p, 1.0);
+        if let (Some((oa, qa)), Some((ob, qb))) = (ea, eb) {
+            pa.push((cx + oa * nx, cy + oa * ny));
+            pb.push((cx + ob * nx, cy + ob * ny));
+            ra.push(qa);
+            rb.push(qb);
+            stations += 1;
+        }
+    }
+    if stations < 3 {
+        return Err(MeasureError::EdgesNotFound { stations });
+    }
+    let mut a = fit_line(pa).ok_or(MeasureError::EdgesNotFound { stations })?;
+    let mut b = fit_line(pb).ok_or(MeasureError::EdgesNotFound { stations })?;
+    a.systematic_px = 0.5 * median(&mut ra);
+    b.systematic_px = 0.5 * median(&mut rb);
+    Ok(Silhouette { a, b, stations })
+}
+
+/// Offset (px along the normal) of the edge near `expect`; `outward` is −1 when the outside
+/// lies at smaller offsets, +1 when at larger ones.
+///
+/// The edge is the parabola vertex through the central-difference gradient at whole-pixel
+/// steps: for a box-filtered step (a pixel integrates what it sees) the vertex is exactly the
+/// edge whatever the two levels are, so bright ice against a bright sky is not biased towards
+/// either side, as a mid-level crossing would be when texture moves the inside level.
+/// Returns the offset and the ratio of the inside texture's spread to the edge contrast.
+fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outward: f64) -> Option<(f64, f64)> {
+    // Whole-pixel samples are the even indices of the half-pixel profile.
+    let px = |k: isize| -> Option<f64> {
+        let i = 2 * k;
+        (i >= 0 && (i as usize) < prof.len()).then(|| prof[i as usize])
+    };
+    let offset = |k: f64| -reach + k;
+    let k_of = |o: f64| (o + reach).round() as isize;
+    let grad = |k: isize| -> Option<f64> { Some(0.5 * (px(k + 1)? - px(k - 1)?)) };
+    let (lo, hi) = (k_of(expect - p.search_px), k_of(expect + p.search_px));
+    let mut best: Option<(f64, isize)> = None;
+    for k in lo..=hi {
+        let Some(g) = grad(k) else { continue };
+        if best.is_none_or(|b| g.abs() > b.0.abs()) {
+            best = Some((g, k));
+        }
+    }
+    let (g0, k) = best?;
+    // Contrast across the edge: the outside and inside levels 2–4 px away.
+    let level = |dir: f64| -> Option<f64> { Some((px(k + (2.0 * dir) as isize)? + px(k + (3.0 * dir) as isize)? + px(k + (4.0 * dir) as isize)?) / 3.0) };
+    let (out, inn) = (level(outward)?, level(-outward)?);
+    if (inn - out).abs() < p.min_contrast {
+        return None;
+    }
+    let inside: Vec<f64> = (2..=6).filter_map(|d| px(k - outward as isize * d)).collect();
+    let mean = inside.iter().sum::<f64>() / inside.len().max(1) as f64;
+    let spread = (inside.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / inside.len().max(1) as f64).sqrt();
+    let (gm, gp) = (grad(k - 1)?.abs(), grad(k + 1)?.abs());
+    let g = g0.abs();
+    if gm > g || gp > g {
+        return None;
+    }
+    let den = gm - 2.0 * g + gp;
+    let off = if den.abs() > 1e-12 { 0.5 * (gm - gp) / den } else { 0.0 };
+    Some((offset(k as f64 + off.clamp(-0.5, 0.5)), spread / (inn - out).abs()))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Total-least-squares line through points, with two rounds of 3σ rejection.
+pub fn fit_line(mut pts: Vec<(f64, f64)>) -> Option<EdgeFit> {
+    let mut line = None;
+    for _ in 0..3 {
+        if pts.len() < 3 {
+            return None;
+        }
+        let n = pts.len() as f64;
+        let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let (mx, my) = (mx / n, my / n);
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for &(x, y) in &pts {
+            sxx += (x - mx) * (x - mx);
+            sxy += (x - mx) * (y - my);
+            syy += (y - my) * (y - my);
+        }
+        // The normal is the eigenvector of the smaller eigenvalue of the scatter matrix.
+        let theta_dir = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        let theta = theta_dir + std::f64::consts::FRAC_PI_2;
+        let l = Line { theta, rho: theta.cos() * mx + theta.sin() * my };
+        let rms = (pts.iter().map(|p| l.distance(p.0, p.1).powi(2)).sum::<f64>() / n).sqrt();
+        let limit = (3.0 * rms).max(0.3);
+        let before = pts.len();
+        pts.retain(|p| l.distance(p.0, p.1).abs() <= limit);
+        line = Some((l, rms));
+        if pts.len() == before {
+            break;
+        }
+    }
+    let (l, _) = line?;
+    let n = pts.len().max(1) as f64;
+    let rms = (pts.iter().map(|p| l.distance(p.0, p.1).powi(2)).sum::<f64>() / n).sqrt();
+    Some(EdgeFit { line: l, points: pts, rms_px: rms, systematic_px: 0.0 })
+}

@@ -1,0 +1,176 @@
+//! Dense correlation of the ice texture inside the conductor's strip (rectified images).
+//!
+//! Along the baseline the silhouettes carry no disparity when the line is parallel to it, so
+//! the range comes from the ice itself: zero-mean normalised cross-correlation of small windows
+//! on a grid inside the band, searched along the epipolar line around a disparity model fitted
+//! from a coarse full-range pass, with a parabola through the peak for subpixel disparity.
+
+use super::locate::{Band, Gray};
+
+/// Settings of the texture correlation.
+#[derive(Debug, Clone, Copy)]
+pub struct TextureParams {
+    /// Grid step along the axis (px).
+    pub step_along_px: f64,
+    /// Grid step across the axis (px).
+    pub step_across_px: f64,
+    /// Use offsets across the band up to this fraction of the half width.
+    pub band_fraction: f64,
+    /// Largest window half size (px); shrunk for thin bands.
+    pub max_half_window: i32,
+    /// Smallest correlation peak accepted.
+    pub min_zncc: f64,
+    /// Smallest grey-level standard deviation of a window worth matching.
+    pub min_texture: f64,
+    /// Fine search half range around the disparity model (px).
+    pub fine_range_px: i32,
+}
+
+impl Default for TextureParams {
+    fn default() -> Self {
+        TextureParams { step_along_px: 4.0, step_across_px: 3.0, band_fraction: 0.6, max_half_window: 5, min_zncc: 0.6, min_texture: 2.0, fine_range_px: 8 }
+    }
+}
+
+/// A rectified match: left (x, y), right (x, y), correlation peak.
+pub type RectMatch = ([f64; 4], f64);
+
+struct Window {
+    vals: Vec<f64>,
+    mean: f64,
+    norm: f64,
+}
+
+fn window(img: &Gray, x: i64, y: i64, h: i32, out: &mut Window) -> bool {
+    out.vals.clear();
+    let (w, hh) = (img.width as i64, img.height as i64);
+    if x - (h as i64) < 0 || y - (h as i64) < 0 || x + (h as i64) >= w || y + (h as i64) >= hh {
+        return false;
+    }
+    for dy in -h..=h {
+        let row = ((y + dy as i64) * w) as usize;
+        for dx in -h..=h {
+            out.vals.push(img.data[row + (x + dx as i64) as usize] as f64);
+        }
+    }
+    let n = out.vals.len() as f64;
+    out.mean = out.vals.iter().sum::<f64>() / n;
+    out.norm = out.vals.iter().map(|v| (v - out.mean).powi(2)).sum::<f64>().sqrt();
+    true
+}
+
+fn zncc(a: &Window, b: &Window) -> f64 {
+    if a.norm < 1e-9 || b.norm < 1e-9 {
+        return -1.0;
+    }
+    let s: f64 = a.vals.iter().zip(&b.vals).map(|(x, y)| (x - a.mean) * (y - b.mean)).sum();
+    s / (a.norm * b.norm)
+}
+
+/// Best disparity in [lo, hi] for the left window at (x, y): (subpixel disparity, peak score).
+fn search(left: &Window, right: &Gray, x: i64, y: i64, h: i32, lo: i64, hi: i64, vertical: bool, scratch: &mut Window, scores: &mut Vec<f64>) -> Option<(f64, f64)> {
+    scores.clear();
+    for d in lo..=hi {
+        let (xr, yr) = if vertical { (x, y - d) } else { (x - d, y) };
+        scores.push(if window(right, xr, yr, h, scratch) { zncc(left, scratch) } else { -1.0 });
+    }
+    let (i, &best) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+    if i == 0 || i + 1 == scores.len() {
+        return None;
+    }
+    let (a, b, c) = (scores[i - 1], best, scores[i + 1]);
+    let den = a - 2.0 * b + c;
+    let off = if den.abs() > 1e-12 { 0.5 * (a - c) / den } else { 0.0 };
+    Some((lo as f64 + i as f64 + off.clamp(-0.5, 0.5), best))
+}
+
+/// Matches the ice texture inside the left band against the right image, for disparities in
+/// `[d_min, d_max]` (px). Returns rectified matches.
+pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: f64, d_max: f64, p: &TextureParams) -> Vec<RectMatch> {
+    let h = (band.half_width_px * 0.35).floor().clamp(2.0, p.max_half_window as f64) as i32;
+    let max_off = (band.half_width_px * p.band_fraction - h as f64).max(0.0);
+    let (nx, ny) = band.axis.normal();
+    let (tx, ty) = band.axis.direction();
+    let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
+    let diag = ((left.width.pow(2) + left.height.pow(2)) as f64).sqrt();
+    // Grid points inside the band.
+    let mut grid = Vec::new();
+    let mut s = -diag;
+    while s < diag {
+        let mut o = -max_off;
+        while o <= max_off + 1e-9 {
+            let (x, y) = (x0 + s * tx + o * nx, y0 + s * ty + o * ny);
+            if x >= 0.0 && y >= 0.0 && x < left.width as f64 && y < left.height as f64 {
+                grid.push((x.round() as i64, y.round() as i64, s));
+            }
+            o += p.step_across_px;
+        }
+        s += p.step_along_px;
+    }
+    let mut lw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
+    let mut rw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
+    let mut scores = Vec::new();
+    // Coarse pass: full range on a subset, to fit disparity = α + β·s along the axis.
+    let (lo, hi) = (d_min.floor().max(1.0) as i64, d_max.ceil() as i64);
+    let mut coarse = Vec::new();
+    let stride = (grid.len() / 60).max(1);
+    for &(x, y, s) in grid.iter().step_by(stride) {
+        if window(left, x, y, h + 2, &mut lw) && lw.norm / ((lw.vals.len() as f64).sqrt()) >= p.min_texture {
+            if let Some((d, score)) = search(&lw, right, x, y, h + 2, lo, hi, vertical, &mut rw, &mut scores) {
+                // The larger coarse window tolerates a lower peak; the line fit rejects strays.
+                if score >= p.min_zncc - 0.1 {
+                    coarse.push((s, d));
+                }
+            }
+        }
+    }
+    if std::env::var_os("ICESIGHT_DEBUG_TEXTURE").is_some() {
+        eprintln!("texture: grid {} coarse {} half window {h} range {lo}..{hi}: {:?}", grid.len(), coarse.len(), &coarse[..coarse.len().min(10)]);
+    }
+    let Some((alpha, beta)) = robust_line(&coarse) else { return Vec::new() };
+    let mut out = Vec::with_capacity(grid.len());
+    for &(x, y, s) in &grid {
+        if !window(left, x, y, h, &mut lw) || lw.norm / ((lw.vals.len() as f64).sqrt()) < p.min_texture {
+            continue;
+        }
+        let model = alpha + beta * s;
+        let (flo, fhi) = ((model.round() as i64 - p.fine_range_px as i64).max(lo), (model.round() as i64 + p.fine_range_px as i64).min(hi));
+        if fhi - flo < 2 {
+            continue;
+        }
+        if let Some((d, score)) = search(&lw, right, x, y, h, flo, fhi, vertical, &mut rw, &mut scores) {
+            if score >= p.min_zncc {
+                let (xr, yr) = if vertical { (x as f64, y as f64 - d) } else { (x as f64 - d, y as f64) };
+                out.push(([x as f64, y as f64, xr, yr], score));
+            }
+        }
+    }
+    out
+}
+
+/// Least-squares line d = α + β s after discarding points far from the median (needs ≥ 5).
+fn robust_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if pts.len() < 5 {
+        return None;
+    }
+    let mut ds: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    ds.sort_by(|a, b| a.total_cmp(b));
+    let med = ds[ds.len() / 2];
+    let mut keep: Vec<(f64, f64)> = pts.iter().copied().filter(|p| (p.1 - med).abs() < 0.35 * med.abs().max(10.0)).collect();
+    for _ in 0..3 {
+        if keep.len() < 3 {
+            return None;
+        }
+        let n = keep.len() as f64;
+        let (ms, md) = keep.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+        let (ms, md) = (ms / n, md / n);
+        let sss: f64 = keep.iter().map(|p| (p.0 - ms).powi(2)).sum();
+        let beta = if sss > 1e-9 { keep.iter().map(|p| (p.0 - ms) * (p.1 - md)).sum::<f64>() / sss } else { 0.0 };
+        let alpha = md - beta * ms;
+        keep.retain(|p| (p.1 - (alpha + beta * p.0)).abs() < 3.0);
+        if keep.len() as f64 == n {
+            return Some((alpha, beta));
+        }
+    }
+    None
+}

@@ -1,0 +1,86 @@
+//! The measurement against exact synthetic ground truth.
+
+use icesight::measure::{measure_rectified, MeasureConfig, Quality, Reason, Workspace};
+use icesight::stereo::Rectifier;
+use icesight::synth::{self, Eye, Preset, SceneConfig};
+use opencv::core::Mat;
+
+fn run(cfg: &SceneConfig) -> (icesight::measure::Measurement, icesight::measure::Details, synth::Scene, Rectifier) {
+    let scene = synth::render(cfg).expect("render");
+    let rect = Rectifier::new(&scene.calib, cfg.width, cfg.height).expect("rectifier");
+    let (mut l, mut r) = (Mat::default(), Mat::default());
+    rect.remap_pair(&scene.left, &scene.right, &mut l, &mut r).expect("remap");
+    let (m, d) = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default());
+    (m, d, scene, rect)
+}
+
+#[test]
+fn silhouette_edges_are_subpixel_accurate() {
+    for (name, cfg) in [("lab", SceneConfig::preset(Preset::Lab, 1)), ("lab pose", { let mut c = SceneConfig::preset(Preset::Lab, 3); c.random_pose = true; c })] {
+        let (_, d, scene, rect) = run(&cfg);
+        let (sil, _) = d.silhouettes.expect("silhouettes");
+        let mut errs = Vec::new();
+        for e in [&sil.a, &sil.b] {
+            for &(x, y) in e.points.iter().step_by(5) {
+                let (u, v) = rect.left_to_input(x, y);
+                let (top, bottom) = scene.truth.silhouette_rows(Eye::Left, u).expect("truth");
+                errs.push((v - top).abs().min((v - bottom).abs()));
+            }
+        }
+        errs.sort_by(f64::total_cmp);
+        let median = errs[errs.len() / 2];
+        eprintln!("{name}: edge error median {median:.3} px, 90% {:.3} px over {}", errs[errs.len() * 9 / 10], errs.len());
+        assert!(median < 0.1, "{name}: median edge error {median:.3} px");
+    }
+}
+
+fn lab(seed: u64, f: impl Fn(&mut SceneConfig)) -> SceneConfig {
+    let mut c = SceneConfig::preset(Preset::Lab, seed);
+    f(&mut c);
+    c
+}
+
+/// Sub-millimetre diameter (so thickness within half of that) on the lab rig, over poses, raw
+/// (distorted, rotated) rigs, blur, snow and a vertical baseline; every number flagged ok.
+#[test]
+fn lab_diameter_is_within_one_millimetre_of_truth() {
+    let cases = [
+        ("clean", lab(1, |_| {})),
+        ("pose", lab(3, |c| c.random_pose = true)),
+        ("raw dim", lab(2, |c| { c.raw = true; c.random_pose = true; c.gain = 0.6; })),
+        ("blur", lab(5, |c| c.blur_sigma = 1.5)),
+        ("snow", lab(6, |c| c.snow_flakes = 60)),
+        ("raw pose", lab(7, |c| { c.raw = true; c.random_pose = true; })),
+        ("vertical", lab(8, |c| c.vertical_baseline = true)),
+    ];
+    for (name, cfg) in cases {
+        let (m, _, scene, _) = run(&cfg);
+        let truth_mm = scene.truth.diameter_m * 1000.0;
+        let err = m.diameter_mm - truth_mm;
+        eprintln!("{name}: D {:.3} ± {:.3} mm (error {err:+.3}), distance {:.4} m (truth {:.4}), {:?}", m.diameter_mm, m.diameter_sigma_mm, m.distance_m, scene.truth.axis_distance_m(), m.quality);
+        assert_eq!(m.quality, Quality::Ok, "{name}: {:?}", m.reason);
+        assert!(err.abs() < 1.0, "{name}: diameter error {err:+.3} mm");
+        assert!((m.distance_m - scene.truth.axis_distance_m()).abs() < 0.005, "{name}: distance {:.4}", m.distance_m);
+        assert!(m.diameter_sigma_mm > 0.0 && m.diameter_sigma_mm < 1.0);
+        let t_err = m.radial_thickness_mm - (truth_mm - 28.1) / 2.0;
+        assert!(t_err.abs() < 0.5, "{name}: thickness error {t_err:+.3} mm");
+    }
+}
+
+#[test]
+fn no_conductor_and_uniform_images_are_invalid_not_numbers() {
+    let cfg = lab(1, |c| { c.width = 320; c.height = 240; c.focal_px = 325.0; });
+    let scene = synth::render(&cfg).expect("render");
+    let rect = Rectifier::new(&scene.calib, 320, 240).expect("rect");
+    let sky = Mat::new_rows_cols_with_default(240, 320, opencv::core::CV_8UC3, opencv::core::Scalar::all(235.0)).unwrap();
+    let black = Mat::new_rows_cols_with_default(240, 320, opencv::core::CV_8UC3, opencv::core::Scalar::all(0.0)).unwrap();
+    for (name, img, reason) in [("sky", &sky, Reason::ConductorNotFound), ("black", &black, Reason::TooDark)] {
+        let (m, _) = measure_rectified(&mut Workspace::default(), &rect, img, img, &[], &MeasureConfig::default());
+        assert_eq!(m.quality, Quality::Invalid, "{name}");
+        assert_eq!(m.reason, reason, "{name}");
+        assert!(m.diameter_mm.is_nan());
+    }
+    let small = Mat::new_rows_cols_with_default(100, 100, opencv::core::CV_8UC3, opencv::core::Scalar::all(128.0)).unwrap();
+    let (m, _) = measure_rectified(&mut Workspace::default(), &rect, &small, &small, &[], &MeasureConfig::default());
+    assert_eq!(m.reason, Reason::CalibrationMismatch);
+}
