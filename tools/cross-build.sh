@@ -8,7 +8,8 @@
 #
 # Other options: --no-install (skip apt/rustup; CI images that already have them), -h/--help.
 # Environment:   ICESIGHT_MEASURE_ARGS  arguments of the measure run
-#                                       (default: "measure --json --board boards/sim.toml")
+#                                       (default: "measure --json --calib fixtures/lab-1/calib.yml
+#                                        fixtures/lab-1/left.png fixtures/lab-1/right.png")
 #                ICESIGHT_TEST_FILTERS  unit-test filters for --test
 #                                       (default: "alarm modbus::map calib stereo::camera settings board")
 #
@@ -95,27 +96,31 @@ R="$sysroot/root"
 host_multiarch=$(gcc -print-multiarch 2>/dev/null || echo x86_64-linux-gnu)
 T=$(echo "$target" | tr 'a-z-' 'A-Z_')
 t_=$(echo "$target" | tr '-' '_')
-export OPENCV_INCLUDE_PATHS="/usr/include/opencv4,/usr/include/$host_multiarch/opencv4"
-export OPENCV_LINK_PATHS="$sysroot/links"
-export OPENCV_LINK_LIBS="opencv_ximgproc,opencv_imgcodecs,opencv_calib3d,opencv_features2d,opencv_flann,opencv_imgproc,opencv_core"
-export "CARGO_TARGET_${T}_LINKER=$gnu-gcc"
-export "CC_${t_}=$gnu-gcc"
-export "CXX_${t_}=$gnu-g++"
-# -rpath-link lets the linker resolve the OpenCV libraries' own dependencies inside the sysroot;
-# R/usr/lib is needed too (armadillo, hdf5 and friends live there, not in the multiarch folder).
-# Target-specific RUSTFLAGS: the host build (build scripts, other engineers) is not affected.
-export "CARGO_TARGET_${T}_RUSTFLAGS=-C link-arg=-Wl,-rpath-link,$R/usr/lib/$gnu:$R/lib/$gnu:$R/usr/lib"
+# Passed only to the target's cargo commands (`with_cross_env cargo ...`), never exported: the
+# opencv build script reruns when these change, and the host build in target/release (shared with
+# everyone working in this checkout) must keep seeing the host's OpenCV.
+cross_env=(
+  "OPENCV_INCLUDE_PATHS=/usr/include/opencv4,/usr/include/$host_multiarch/opencv4"
+  "OPENCV_LINK_PATHS=$sysroot/links"
+  "OPENCV_LINK_LIBS=opencv_ximgproc,opencv_imgcodecs,opencv_calib3d,opencv_features2d,opencv_flann,opencv_imgproc,opencv_core"
+  "CARGO_TARGET_${T}_LINKER=$gnu-gcc"
+  "CC_${t_}=$gnu-gcc"
+  "CXX_${t_}=$gnu-g++"
+  # -rpath-link lets the linker resolve the OpenCV libraries' own dependencies in the sysroot;
+  # R/usr/lib too (armadillo, hdf5 and friends live there, not in the multiarch folder).
+  "CARGO_TARGET_${T}_RUSTFLAGS=-C link-arg=-Wl,-rpath-link,$R/usr/lib/$gnu:$R/lib/$gnu:$R/usr/lib"
+)
+with_cross_env() { env "${cross_env[@]}" "$@"; }
 # Under qemu-user OpenCV's parallel backend hangs on its first parallel call: the application
-# reads this and calls opencv::core::set_num_threads(0).
+# reads this and calls opencv::core::set_num_threads(0). Harmless for the host run.
 export ICESIGHT_OPENCV_THREADS=0
-export QEMU_LD_PREFIX="$R"
-run_arm() { "$qemu" -L "$R" "$@"; }
+run_arm() { QEMU_LD_PREFIX="$R" "$qemu" -L "$R" "$@"; }
 
 # ---------------------------------------------------------------------------------------------
 # 4. The release build.
 step "cargo build --release --target $target"
 t0=$(now)
-cargo build --release --target "$target"
+with_cross_env cargo build --release --target "$target"
 t_build=$(( $(now) - t0 ))
 bin="target/$target/release/icesight"
 size=$(stat -c %s "$bin")
@@ -151,8 +156,9 @@ if [[ $do_measure -eq 1 ]]; then
     echo "skipped: this build's \`icesight --help\` lists no 'measure' subcommand yet"
     measure_result="skipped (no measure subcommand)"
   else
-    read -r -a margs <<<"${ICESIGHT_MEASURE_ARGS:-measure --json --board boards/sim.toml}"
-    # The host build shares target/release with everyone else; cargo's lock serialises it.
+    read -r -a margs <<<"${ICESIGHT_MEASURE_ARGS:-measure --json --calib fixtures/lab-1/calib.yml fixtures/lab-1/left.png fixtures/lab-1/right.png}"
+    # The host build shares target/release with everyone else; cargo's lock serialises it, and
+    # the cross variables are not in this environment.
     cargo build --release
     host_json=$(target/release/icesight "${margs[@]}")
     arm_json=$(run_arm "$bin" "${margs[@]}")
@@ -191,7 +197,7 @@ if [[ $do_test -eq 1 ]]; then
   step "unit tests of the pure modules, $target under $qemu"
   t0=$(now)
   # --message-format=json names the test executable; the human-readable output goes to stderr.
-  exe=$(cargo test --release --target "$target" --lib --no-run --message-format=json \
+  exe=$(with_cross_env cargo test --release --target "$target" --lib --no-run --message-format=json \
         | python3 -c '
 import json, sys
 for line in sys.stdin:

@@ -35,9 +35,9 @@ cv=406
 # Runtime packages whose libraries we link (their dependencies come along), plus libstdc++ for the
 # C++ shim the opencv crate compiles.
 pkgs=(libopencv-core$cv libopencv-imgproc$cv libopencv-imgcodecs$cv libopencv-calib3d$cv
-      libopencv-features2d$cv libopencv-flann$cv libstdc++6 libgcc-s1 libc6)
+      libopencv-features2d$cv libopencv-flann$cv libopencv-video$cv libstdc++6 libgcc-s1 libc6)
 # ximgproc lives in the contrib package, whose dependency tree (dnn, text, tesseract, ...) is large;
-# download just that .deb, its libraries only need the ones above at link time.
+# download just that .deb: libopencv_ximgproc needs only the ones above (video included) to link.
 extra=(libopencv-contrib$cv)
 
 rm -rf "$dest"
@@ -91,6 +91,32 @@ if [[ $n -eq 0 ]]; then
   echo "sysroot: no libopencv_*.so.$cv found under $libdir" >&2
   exit 1
 fi
+# Every library the linked OpenCV modules need, transitively, must be in the root: otherwise the
+# link fails late with undefined references (or the binary fails to start under qemu).
+declare -A seen=()
+queue=()
+for m in core imgproc imgcodecs calib3d features2d flann ximgproc; do queue+=("libopencv_$m.so.$cv"); done
+missing=()
+while [[ ${#queue[@]} -gt 0 ]]; do
+  lib=${queue[0]}; queue=("${queue[@]:1}")
+  [[ -n "${seen[$lib]:-}" ]] && continue
+  seen[$lib]=1
+  file=""
+  for d in "$libdir" "$dest/root/lib/$triple" "$dest/root/usr/lib" "$dest/root/lib"; do
+    [[ -e "$d/$lib" ]] && { file="$d/$lib"; break; }
+  done
+  if [[ -z "$file" ]]; then
+    missing+=("$lib")
+    continue
+  fi
+  while read -r dep; do queue+=("$dep"); done < <(readelf -d "$file" | sed -n 's/.*Shared library: \[\(.*\)\]/\1/p')
+done
+if [[ ${#missing[@]} -gt 0 ]]; then
+  echo "sysroot: libraries needed but not in the sysroot: ${missing[*]} (add their packages to pkgs)" >&2
+  exit 1
+fi
+echo "sysroot: ${#seen[@]} libraries needed by the linked OpenCV modules, all present"
+
 rm -rf "$state/archives" "$state/cache"   # the unpacked root is what we keep (~100 MB less)
 touch "$dest/.complete"
 echo "sysroot: $arch ready in $(( $(date +%s) - t0 )) s, $n OpenCV libraries, $(du -sh "$dest/root" | cut -f1)"
