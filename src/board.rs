@@ -295,7 +295,7 @@ pub enum Baseline {
 pub struct MeasureConfig {
     /// Time between measurements (s).
     pub interval_s: f64,
-    /// Diameter of the bare conductor (mm), e.g. 28.1 mm for ACSR 477 kcmil "Hawk"-class lines;
+    /// Diameter of the bare conductor (mm), e.g. 28.14 mm for ACSR 795 kcmil 26/7 "Drake";
     /// radial ice is t = (D − d) / 2.
     pub bare_diameter_mm: f64,
     /// Density of the accreted ice (kg/m³): 900 for glaze (ASCE 7 minimum), lower for rime.
@@ -364,6 +364,7 @@ impl Board {
         for (_, table) in chain.iter().rev() {
             merge(&mut merged, table.clone());
         }
+        let merged_for_errors = merged.clone();
         let mut board: Board = toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| {
             let message = e.message().trim().to_string();
             match unknown_field(&message) {
@@ -371,7 +372,10 @@ impl Board {
                     let (file, key) = locate_key(&chain, name, &expected).unwrap_or_else(|| (path.to_path_buf(), name.to_string()));
                     BoardError::UnknownKey { path: file, key }
                 }
-                None => BoardError::Schema { path: path.to_path_buf(), message },
+                None => match key_at_error(&merged_for_errors) {
+                    Some(key) => BoardError::Schema { path: path.to_path_buf(), message: format!("`{key}`: {message}") },
+                    None => BoardError::Schema { path: path.to_path_buf(), message },
+                },
             }
         })?;
         board.files = chain.into_iter().map(|(p, _)| p).collect();
@@ -664,6 +668,26 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
                 base.insert(k, v);
             }
         }
+    }
+}
+
+/// The dotted key (or table) a deserialization error is about. A table carries no positions, so
+/// the merged document is printed and deserialized once more from text, whose error has a span;
+/// the key is read off the line the span starts on and the table header above it.
+fn key_at_error(merged: &toml::Table) -> Option<String> {
+    let text = toml::to_string(merged).ok()?;
+    let span = toml::from_str::<Board>(&text).err()?.span()?;
+    let before = text.get(..span.start)?;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next()?.trim();
+    let header = |l: &str| l.trim().trim_start_matches('[').trim_end_matches(']').trim().to_string();
+    if line.starts_with('[') {
+        return Some(header(line));
+    }
+    let key = line.split_once('=')?.0.trim();
+    match before[..line_start].lines().rev().find(|l| l.starts_with('[')) {
+        Some(h) => Some(format!("{}.{key}", header(h))),
+        None => Some(key.to_string()),
     }
 }
 

@@ -114,7 +114,7 @@ fn wrong_values_are_errors_naming_the_field() {
     let dir = scratch();
     let p = write(&dir, "layout.toml", &board_text("").replace("side_by_side", "stacked"));
     let err = Board::load(&p).expect_err("bad layout");
-    assert!(matches!(err, BoardError::Schema { .. }) && err.to_string().contains("stacked"), "{err}");
+    assert!(matches!(err, BoardError::Schema { .. }) && err.to_string().contains("`camera.layout`: unknown variant `stacked`"), "{err}");
     let p = write(&dir, "devices.toml", &board_text("").replace("layout = \"side_by_side\"", "layout = \"two_devices\"\npairing_tolerance_ms = 20"));
     let err = Board::load(&p).expect_err("two_devices with one device");
     assert!(matches!(err, BoardError::Invalid { field: "camera.devices", .. }), "{err}");
@@ -128,7 +128,10 @@ fn wrong_values_are_errors_naming_the_field() {
     assert!(matches!(err, BoardError::MemoryBudget { budget_mb: 64, .. }), "{err}");
     let p = write(&dir, "type.toml", &board_text("").replace("width = 2560", "width = \"wide\""));
     let err = Board::load(&p).expect_err("string width");
-    assert!(matches!(err, BoardError::Schema { .. }), "{err}");
+    assert!(matches!(err, BoardError::Schema { .. }) && err.to_string().contains("`camera.width`: invalid type"), "{err}");
+    let p = write(&dir, "noname.toml", &board_text("").replace("name = \"t\"\n", ""));
+    let err = Board::load(&p).expect_err("no name");
+    assert!(err.to_string().contains("`board`: missing field `name`"), "{err}");
 }
 
 #[test]
