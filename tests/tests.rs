@@ -1,13 +1,11 @@
 //! The one integration-test binary: a module per area.
 
 mod common;
-
-mod calib;
-mod measure;
-mod synth;
-
 mod alarm;
-mod modbus;
-
 mod board;
+mod calib;
+mod calibrate;
 mod cross;
+mod measure;
+mod modbus;
+mod synth;

@@ -2,6 +2,7 @@
 //!
 //! Convention (OpenCV's): `X_right = R · X_left + T`, T in metres.
 
+pub mod calibrate;
 mod compact;
 mod filestorage;
 

@@ -1,5 +1,6 @@
 //! The command line: one file per subcommand; `main.rs` only parses and reports.
 
+pub mod calibrate;
 pub mod measure;
 pub mod simulate;
 pub mod synth;
@@ -44,6 +45,8 @@ pub struct Cli {
 pub enum Command {
     /// Render a calibrated stereo scene of an iced conductor with exact ground truth.
     Synth(synth::SynthArgs),
+    /// Calibrate a stereo rig from chessboard pairs.
+    Calibrate(calibrate::CalibrateArgs),
     /// Measure the iced conductor on one stereo pair.
     Measure(measure::MeasureArgs),
     /// Run the device loop on stored pairs (host simulation mode).
@@ -56,5 +59,6 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Synth(a) => synth::run(&a),
         Command::Simulate(a) => simulate::run(&a),
         Command::Measure(a) => measure::run(&a),
+        Command::Calibrate(a) => calibrate::run(&a),
     }
 }

@@ -44,20 +44,29 @@ impl Camera {
         (xd, yd)
     }
 
-    /// Inverts [`Camera::distort`] by fixed-point iteration (as OpenCV's undistortPoints).
+    /// Inverts [`Camera::distort`] by Newton's method (fixed-point iteration, as in OpenCV's
+    /// `undistortPoints`, stalls near the image corners of strongly distorted lenses).
     pub fn undistort_normalized(&self, xd: f64, yd: f64) -> (f64, f64) {
         if self.is_ideal() {
             return (xd, yd);
         }
-        let [k1, k2, p1, p2, k3] = self.dist;
         let (mut x, mut y) = (xd, yd);
-        for _ in 0..30 {
-            let r2 = x * x + y * y;
-            let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-            let dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
-            let dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
-            x = (xd - dx) / radial;
-            y = (yd - dy) / radial;
+        for _ in 0..25 {
+            let (fx, fy) = self.distort(x, y);
+            let (ex, ey) = (fx - xd, fy - yd);
+            if ex.abs() < 1e-14 && ey.abs() < 1e-14 {
+                break;
+            }
+            let h = 1e-7;
+            let (ax, ay) = self.distort(x + h, y);
+            let (bx, by) = self.distort(x, y + h);
+            let (j11, j21, j12, j22) = ((ax - fx) / h, (ay - fy) / h, (bx - fx) / h, (by - fy) / h);
+            let det = j11 * j22 - j12 * j21;
+            if det.abs() < 1e-12 {
+                break;
+            }
+            x -= (j22 * ex - j12 * ey) / det;
+            y -= (-j21 * ex + j11 * ey) / det;
         }
         (x, y)
     }

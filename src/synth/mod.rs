@@ -1,5 +1,6 @@
 //! The scene generator: calibrated stereo pairs of an iced conductor with exact ground truth.
 
+pub mod chessboard;
 mod config;
 mod render;
 mod texture;
