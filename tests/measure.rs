@@ -84,3 +84,30 @@ fn no_conductor_and_uniform_images_are_invalid_not_numbers() {
     let (m, _) = measure_rectified(&mut Workspace::default(), &rect, &small, &small, &[], &MeasureConfig::default());
     assert_eq!(m.reason, Reason::CalibrationMismatch);
 }
+
+/// Scenes from a renderer that is not ours: numbers flagged ok are within 1.5 mm, and the
+/// scenes we cannot measure say so instead of giving a number.
+#[test]
+fn shared_scenes_from_another_renderer_measure_or_say_why_not() {
+    let Some(data) = crate::common::shared_data("shared_scenes_from_another_renderer_measure_or_say_why_not") else { return };
+    let mut ok = 0;
+    for name in ["lab-1", "lab-2-raw-dim", "field-3", "field-4-raw-snow"] {
+        let dir = data.join("scenes").join(name);
+        let truth = synth::Truth::load(&dir).expect("truth");
+        let calib = icesight::calib::StereoCalib::load(&dir.join("calib.yml")).expect("calib");
+        let read = |f: &str| opencv::imgcodecs::imread(&dir.join(f).to_string_lossy().to_string(), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+        let rect = Rectifier::new(&calib, truth.width, truth.height).expect("rectifier");
+        let (mut l, mut r) = (Mat::default(), Mat::default());
+        rect.remap_pair(&read("left.png"), &read("right.png"), &mut l, &mut r).expect("remap");
+        let (m, _) = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default());
+        let err = m.diameter_mm - truth.diameter_m * 1000.0;
+        eprintln!("{name}: D {:.3} ± {:.3} mm (error {err:+.3}), {:?} {:?}", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason);
+        if m.quality == Quality::Ok {
+            assert!(err.abs() < 1.5, "{name}: ok with an error of {err:+.3} mm");
+            ok += 1;
+        } else {
+            assert_ne!(m.reason, Reason::None, "{name}: not ok but no reason");
+        }
+    }
+    assert!(ok >= 3, "only {ok} of 4 shared scenes measured");
+}

@@ -55,8 +55,16 @@ pub struct Silhouette {
     pub stations: usize,
 }
 
-/// Finds both silhouette edges along the band.
+/// Finds both silhouette edges along the band: a first pass around the located lines, then a
+/// second, narrower pass around the lines fitted to the first (the located lines may be a pixel
+/// or two off and not quite parallel to the true edges, which matters at the ends of the frame).
 pub fn find_edges(img: &Gray, band: &Band, p: &EdgeParams) -> Result<Silhouette, MeasureError> {
+    let first = find_edges_once(img, band, p)?;
+    let refined = Band::from_edges(first.a.line, first.b.line.aligned_to(&first.a.line));
+    find_edges_once(img, &refined, &EdgeParams { search_px: 2.0, ..*p }).or(Ok(first))
+}
+
+fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams) -> Result<Silhouette, MeasureError> {
     let (nx, ny) = band.axis.normal();
     let (tx, ty) = band.axis.direction();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);

@@ -61,6 +61,15 @@ impl Line {
         let (nx, ny) = self.normal();
         nx * x + ny * y - self.rho
     }
+    /// The same line with its normal turned to agree with `other`'s (θ and θ+π are one line).
+    pub fn aligned_to(&self, other: &Line) -> Line {
+        let (a, b) = (self.normal(), other.normal());
+        if a.0 * b.0 + a.1 * b.1 >= 0.0 {
+            *self
+        } else {
+            Line { theta: self.theta + std::f64::consts::PI, rho: -self.rho }
+        }
+    }
     /// Homogeneous coefficients (a, b, c) with a x + b y + c = 0.
     pub fn homogeneous(&self) -> [f64; 3] {
         let (nx, ny) = self.normal();
@@ -93,40 +102,83 @@ impl Band {
 ///
 /// Hough runs on a copy downscaled to at most `work_width` px wide; the conductor spans the
 /// frame, so its silhouettes collect the most votes among straight lines.
-pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> Result<Band, MeasureError> {
+///
+/// Two selectors judge the candidate pairs and each names its best band (the same band once when
+/// they agree): the caller measures each hypothesis and keeps the one that fits (see `run.rs`).
+pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> Result<Vec<Band>, MeasureError> {
     let scale = (work_width as f64 / grey.cols().max(1) as f64).min(1.0);
     opencv::imgproc::resize(grey, small, Size::new(0, 0), scale, scale, opencv::imgproc::INTER_AREA)?;
     opencv::imgproc::canny(small, edges, 20.0, 60.0, 3, true)?;
     let mut lines = Vector::<Vec2f>::new();
     let min_votes = (small.cols().max(small.rows()) as f64 * 0.25) as i32;
     opencv::imgproc::hough_lines(edges, &mut lines, 1.0, std::f64::consts::PI / 720.0, min_votes.max(10), 0.0, 0.0, 0.0, std::f64::consts::PI)?;
+    if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
+        for l in lines.iter().take(60) {
+            eprintln!("hough θ {:.4} ρ {:.1}", l[1], l[0] as f64 / scale);
+        }
+    }
     let cand: Vec<Line> = lines.iter().take(60).map(|l| Line { rho: l[0] as f64 / scale, theta: l[1] as f64 }).collect();
     let max_gap = grey.rows().max(grey.cols()) as f64 * 0.5;
     let img = Gray::of(grey)?;
-    // Every near-parallel pair is a candidate; the one whose band is most consistently unlike
-    // its surroundings along its whole length wins (random texture lines are not).
-    let mut best: Option<(f64, Band)> = None;
+    // Every near-parallel pair is a candidate. A conductor is one object along its whole length:
+    // the intensity profile across it (its shading) repeats at every station, and both of its
+    // silhouettes are steps at most stations — of either sign, since a shaded limb can be darker
+    // or brighter than a textured background. Of the pairs that pass, the widest wins: any other
+    // passing pair (a shading boundary and one silhouette, duplicates of an edge) lies within it.
+    let mut valid: Vec<(f64, f64, Band)> = Vec::new();
     for (i, a) in cand.iter().enumerate() {
         for b in cand.iter().skip(i + 1) {
             let (b_theta, b_rho) = align(a, b);
             let gap = (b_rho - a.rho).abs();
-            if (b_theta - a.theta).abs() < 4.0_f64.to_radians() && gap > 3.0 && gap < max_gap {
+            if (b_theta - a.theta).abs() < 1.5_f64.to_radians() && gap > 3.0 && gap < max_gap {
                 let band = Band::from_edges(*a, Line { theta: b_theta, rho: b_rho });
-                let score = support(&img, &band);
-                if score > best.map_or(0.0, |b| b.0) {
-                    best = Some((score, band));
+                let (consistency, steps) = support(&img, &band);
+                if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
+                    eprintln!("pair ρ {:.1} / {:.1} gap {gap:.1}: profile consistency {consistency:.2}, edge steps {steps:.2}", a.rho, b_rho);
+                }
+                if consistency >= 0.6 && steps >= 0.5 {
+                    valid.push((gap, steps, band));
                 }
             }
         }
     }
-    best.filter(|b| b.0 > 0.0).map(|b| b.1).ok_or(MeasureError::ConductorNotFound)
+    // Hough's lines come in near-duplicates a pixel or two apart: among the pairs nearly as wide
+    // as the widest, the one whose lines sit on the steps most often is on the silhouettes
+    // (a pair overshooting into a uniform sky still looks consistent, but steps less often).
+    let widest = valid.iter().map(|v| v.0).fold(0.0, f64::max);
+    let by_profile = valid.into_iter().filter(|v| v.0 >= 0.8 * widest).max_by(|x, y| x.1.total_cmp(&y.1).then(x.0.total_cmp(&y.0))).map(|v| v.2);
+    // Second opinion: the pair whose two edges step with one sign most strongly and most often
+    // (ice darker or brighter than a uniform backdrop on both sides).
+    let mut by_step: Option<(f64, Band)> = None;
+    for (i, a) in cand.iter().enumerate() {
+        for b in cand.iter().skip(i + 1) {
+            let (b_theta, b_rho) = align(a, b);
+            let gap = (b_rho - a.rho).abs();
+            if (b_theta - a.theta).abs() < 1.5_f64.to_radians() && gap > 3.0 && gap < max_gap {
+                let band = Band::from_edges(*a, Line { theta: b_theta, rho: b_rho });
+                let score = step_support(&img, &band);
+                if score > by_step.map_or(0.0, |b| b.0) {
+                    by_step = Some((score, band));
+                }
+            }
+        }
+    }
+    let mut out: Vec<Band> = by_profile.into_iter().collect();
+    if let Some((_, b)) = by_step {
+        if !out.iter().any(|o| (o.edge_a.rho - b.edge_a.rho).abs() < 3.0 && (o.edge_b.rho - b.edge_b.rho).abs() < 3.0) {
+            out.push(b);
+        }
+    }
+    if out.is_empty() {
+        return Err(MeasureError::ConductorNotFound);
+    }
+    Ok(out)
 }
 
-/// How well a band looks like a conductor: at stations along it, the step just across each edge
-/// (inside minus outside, ±3 px at most, so a smooth shading boundary inside the ice scores
-/// little), counted where both edges step with the majority's sign, times the squared fraction
-/// of stations that agree (lines through random texture do not).
-fn support(img: &Gray, band: &Band) -> f64 {
+/// Same-sign step support: at stations along the band, the step just across each edge (inside
+/// minus outside, ±3 px at most), counted where both edges step with the majority's sign, times
+/// the squared fraction of stations that agree.
+fn step_support(img: &Gray, band: &Band) -> f64 {
     let (tx, ty) = band.axis.direction();
     let (nx, ny) = band.axis.normal();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
@@ -161,6 +213,69 @@ fn support(img: &Gray, band: &Band) -> f64 {
         return 0.0;
     }
     frac * frac * sum / agree.max(1) as f64
+}
+
+/// (median correlation of each station's cross-band profile with the median profile, fraction of
+/// stations where both edges step by more than 4 grey levels within ±2 px).
+fn support(img: &Gray, band: &Band) -> (f64, f64) {
+    const N: usize = 11;
+    let (tx, ty) = band.axis.direction();
+    let (nx, ny) = band.axis.normal();
+    let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
+    let diag = ((img.width.pow(2) + img.height.pow(2)) as f64).sqrt();
+    let mut profiles: Vec<[f64; N]> = Vec::with_capacity(64);
+    let (mut steps, mut total) = (0usize, 0usize);
+    let mut s = -diag;
+    while s < diag {
+        let (cx, cy) = (x0 + s * tx, y0 + s * ty);
+        s += diag / 64.0;
+        let (da, db) = (band.edge_a.distance(cx, cy), band.edge_b.distance(cx, cy));
+        // Offsets of the two edges from the station along the normal: −da and −db.
+        let (oa, ob) = (-da, -db);
+        let at = |o: f64| img.sample(cx + o * nx, cy + o * ny);
+        let mut prof = [0.0; N];
+        let mut ok = true;
+        for (k, p) in prof.iter_mut().enumerate() {
+            let o = oa + (ob - oa) * (k as f64 + 0.5) / N as f64;
+            match at(o) {
+                Some(v) => *p = v,
+                None => ok = false,
+            }
+        }
+        let step = |o: f64, dir: f64| -> Option<f64> { Some((at(o + dir * 2.0)? - at(o - dir * 2.0)?).abs()) };
+        if let (true, Some(sa), Some(sb)) = (ok, step(oa, 1.0), step(ob, -1.0)) {
+            total += 1;
+            if sa > 4.0 && sb > 4.0 {
+                steps += 1;
+            }
+            profiles.push(prof);
+        }
+    }
+    if profiles.len() < 8 {
+        return (0.0, 0.0);
+    }
+    let mut median = [0.0; N];
+    let mut col = Vec::with_capacity(profiles.len());
+    for (k, m) in median.iter_mut().enumerate() {
+        col.clear();
+        col.extend(profiles.iter().map(|p| p[k]));
+        col.sort_by(f64::total_cmp);
+        *m = col[col.len() / 2];
+    }
+    let corr = |p: &[f64; N]| {
+        let (ma, mb) = (p.iter().sum::<f64>() / N as f64, median.iter().sum::<f64>() / N as f64);
+        let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+        for k in 0..N {
+            let (x, y) = (p[k] - ma, median[k] - mb);
+            sab += x * y;
+            saa += x * x;
+            sbb += y * y;
+        }
+        if saa < 1e-9 || sbb < 1e-9 { 0.0 } else { sab / (saa * sbb).sqrt() }
+    };
+    let mut cs: Vec<f64> = profiles.iter().map(corr).collect();
+    cs.sort_by(f64::total_cmp);
+    (cs[cs.len() / 2], steps as f64 / total.max(1) as f64)
 }
 
 /// Expresses `b` with the same normal orientation as `a` (θ and θ+π describe one line).

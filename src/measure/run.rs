@@ -99,16 +99,6 @@ fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
     Ok(())
 }
 
-/// `b` expressed with the same normal orientation as `a`.
-fn align_to(a: &super::locate::Line, b: &super::locate::Line) -> super::locate::Line {
-    let (na, nb) = (a.normal(), b.normal());
-    if na.0 * nb.0 + na.1 * nb.1 >= 0.0 {
-        *b
-    } else {
-        super::locate::Line { theta: b.theta + std::f64::consts::PI, rho: -b.rho }
-    }
-}
-
 /// The tangent planes of one camera's silhouette, in the rectified left frame.
 fn planes_of(s: &Silhouette, band: &Band, p: &nalgebra::Matrix3x4<f64>, range_m: f64) -> [TangentPlane; 2] {
     let f = p[(0, 0)];
@@ -128,6 +118,56 @@ fn planes_of(s: &Silhouette, band: &Band, p: &nalgebra::Matrix3x4<f64>, range_m:
         let sigma_px = e.rms_px.max(0.02) / (e.points.len().max(1) as f64).sqrt();
         TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f }
     })
+}
+
+/// One hypothesis about where the conductor is, measured.
+struct Attempt {
+    bands: (Band, Band),
+    sil_l: Silhouette,
+    sil_r: Silhouette,
+    texture: Vec<RectMatch>,
+    fit: CylinderFit,
+    stations: usize,
+}
+
+/// Edges, texture and cylinder for one pair of located bands; an invalid measurement when the
+/// hypothesis does not hold up.
+#[allow(clippy::too_many_arguments)]
+fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Result<Attempt, Measurement> {
+    let t1 = Instant::now();
+    let ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
+    let edges_failed = |stations: usize| Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) };
+    let sil_l = find_edges(gl, &band_l, &ep).map_err(|_| edges_failed(0))?;
+    let sil_r = find_edges(gr, &band_r, &ep).map_err(|_| edges_failed(0))?;
+    let stations = sil_l.stations.min(sil_r.stations);
+    details.timings_ms.push(("edges", t1.elapsed().as_secs_f64() * 1e3));
+    if stations < cfg.min_stations {
+        return Err(edges_failed(stations));
+    }
+    let t2 = Instant::now();
+    let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
+    let refined = Band::from_edges(sil_l.a.line, sil_l.b.line.aligned_to(&sil_l.a.line));
+    let texture = correlate(gl, gr, &refined, rect.is_vertical(), d_min, d_max, &TextureParams::default());
+    let mut points: Vec<Point3<f64>> = texture.iter().filter_map(|(m, _)| rect.triangulate_rectified((m[0], m[1]), (m[2], m[3]))).collect();
+    for m in extra {
+        if refined.axis.distance(m[0], m[1]).abs() < 0.8 * refined.half_width_px {
+            points.extend(rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])));
+        }
+    }
+    details.timings_ms.push(("texture", t2.elapsed().as_secs_f64() * 1e3));
+    let t3 = Instant::now();
+    let solve = |range: f64| {
+        let mut planes = planes_of(&sil_l, &band_l, rect.p1(), range).to_vec();
+        planes.extend(planes_of(&sil_r, &band_r, rect.p2(), range));
+        cylinder::fit(&planes, &points, cfg.min_points)
+    };
+    let fit = solve(1.0).and_then(|f| solve(f.axis_point.coords.norm()));
+    details.timings_ms.push(("fit", t3.elapsed().as_secs_f64() * 1e3));
+    match fit {
+        Ok(fit) => Ok(Attempt { bands: (band_l, band_r), sil_l, sil_r, texture, fit, stations }),
+        Err(FitFailure::TooFewPoints) | Err(FitFailure::Degenerate) if points.len() < cfg.min_points => Err(Measurement { stations_used: stations as u32, matches_used: points.len() as u32, ..Measurement::invalid(Reason::TooFewMatches) }),
+        Err(_) => Err(edges_failed(stations)),
+    }
 }
 
 /// Measures the conductor on a rectified pair. Never fails: a problem gives an invalid
@@ -157,49 +197,33 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
     if mean < cfg.min_mean_grey {
         return Ok(Measurement::invalid(Reason::TooDark));
     }
-    let band_l = locate(&ws.grey_l, cfg.locate_width_px, &mut ws.small, &mut ws.edges)?;
-    let band_r = locate(&ws.grey_r, cfg.locate_width_px, &mut ws.small, &mut ws.edges)?;
-    details.bands = Some((band_l, band_r));
+    let bands_l = locate(&ws.grey_l, cfg.locate_width_px, &mut ws.small, &mut ws.edges)?;
+    let bands_r = locate(&ws.grey_r, cfg.locate_width_px, &mut ws.small, &mut ws.edges)?;
     details.timings_ms.push(("locate", t0.elapsed().as_secs_f64() * 1e3));
-
-    let t1 = Instant::now();
     let (gl, gr) = (Gray::of(&ws.grey_l)?, Gray::of(&ws.grey_r)?);
-    let ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
-    let sil_l = find_edges(&gl, &band_l, &ep)?;
-    let sil_r = find_edges(&gr, &band_r, &ep)?;
-    let stations = sil_l.stations.min(sil_r.stations);
-    details.silhouettes = Some((sil_l.clone(), sil_r.clone()));
-    details.timings_ms.push(("edges", t1.elapsed().as_secs_f64() * 1e3));
-    if stations < cfg.min_stations {
-        return Ok(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
-    }
-
-    let t2 = Instant::now();
-    let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
-    let refined = super::locate::Band::from_edges(sil_l.a.line, align_to(&sil_l.a.line, &sil_l.b.line));
-    let texture = correlate(&gl, &gr, &refined, rect.is_vertical(), d_min, d_max, &TextureParams::default());
-    let mut points: Vec<Point3<f64>> = texture.iter().filter_map(|(m, _)| rect.triangulate_rectified((m[0], m[1]), (m[2], m[3]))).collect();
-    for m in extra {
-        if refined.axis.distance(m[0], m[1]).abs() < 0.8 * refined.half_width_px {
-            points.extend(rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])));
+    // Each locator hypothesis is measured. A band that reaches into the background correlates
+    // it and scatters the surface points; a band that covers only part of the conductor (one
+    // silhouette and a shading boundary) fits tightly but narrower. So: of the hypotheses whose
+    // points fit within twice the tightest scatter, the widest cylinder wins.
+    let mut attempts: Vec<Attempt> = Vec::new();
+    let mut failure: Option<Measurement> = None;
+    for i in 0..bands_l.len().max(bands_r.len()) {
+        let (bl, br) = (bands_l[i.min(bands_l.len() - 1)], bands_r[i.min(bands_r.len() - 1)]);
+        match attempt(&gl, &gr, bl, br, rect, extra, cfg, details) {
+            Ok(a) => attempts.push(a),
+            Err(m) => {
+                failure.get_or_insert(m);
+            }
         }
     }
+    let tightest = attempts.iter().map(|a| a.fit.point_sigma_m).fold(f64::INFINITY, f64::min);
+    let best = attempts.into_iter().filter(|a| a.fit.point_sigma_m <= 2.0 * tightest).max_by(|a, b| a.fit.radius_m.total_cmp(&b.fit.radius_m));
+    let Some(Attempt { bands, sil_l, sil_r, texture, fit, stations }) = best else {
+        return Ok(failure.unwrap_or_else(|| Measurement::invalid(Reason::ConductorNotFound)));
+    };
+    details.bands = Some(bands);
+    details.silhouettes = Some((sil_l.clone(), sil_r.clone()));
     details.texture = texture;
-    details.timings_ms.push(("texture", t2.elapsed().as_secs_f64() * 1e3));
-
-    let t3 = Instant::now();
-    let solve = |range: f64| {
-        let mut planes = planes_of(&sil_l, &band_l, rect.p1(), range).to_vec();
-        planes.extend(planes_of(&sil_r, &band_r, rect.p2(), range));
-        cylinder::fit(&planes, &points, cfg.min_points)
-    };
-    let fit = solve(1.0).and_then(|f| solve(f.axis_point.coords.norm()));
-    details.timings_ms.push(("fit", t3.elapsed().as_secs_f64() * 1e3));
-    let fit = match fit {
-        Ok(f) => f,
-        Err(FitFailure::TooFewPoints) | Err(FitFailure::Degenerate) if points.len() < cfg.min_points => return Ok(Measurement { stations_used: stations as u32, matches_used: points.len() as u32, ..Measurement::invalid(Reason::TooFewMatches) }),
-        Err(_) => return Ok(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) }),
-    };
     details.fit = Some(CylinderFitSummary { fit });
     let distance_m = fit.axis_point.coords.norm();
     let diameter_mm = 2.0 * fit.radius_m * 1000.0;
