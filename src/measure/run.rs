@@ -3,7 +3,7 @@
 use super::cylinder::{self, CylinderFit, FitFailure, TangentPlane};
 use super::edges::{find_edges, EdgeParams, Silhouette};
 use super::locate::{locate, Band, Gray};
-use super::texture::{correlate, RectMatch, TextureParams};
+use super::texture::{correlate, outside_agreement, RectMatch, TextureParams};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
 use super::{MeasureError, Measurement, Quality, Reason};
 use crate::stereo::Rectifier;
@@ -154,7 +154,12 @@ fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, e
             points.extend(rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])));
         }
     }
+    let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &texture);
     details.timings_ms.push(("texture", t2.elapsed().as_secs_f64() * 1e3));
+    if outside.0 > 0.5 || outside.1 > 0.5 {
+        // More conductor beyond a "silhouette": this band is only part of the conductor.
+        return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
+    }
     let t3 = Instant::now();
     let solve = |range: f64| {
         let mut planes = planes_of(&sil_l, &band_l, rect.p1(), range).to_vec();

@@ -174,3 +174,55 @@ fn robust_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     }
     None
 }
+
+/// Fraction of textured windows just outside each silhouette (a side, b side) that match the
+/// right image at the conductor's own disparity. Beyond a true silhouette lies background at
+/// another range, so few do; beyond a shading boundary taken for a silhouette lies more
+/// conductor, so most do. Disparity along the band is the line fitted to `matches`.
+pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool, matches: &[RectMatch]) -> (f64, f64) {
+    // d = α + β·x (or y when vertical) from the texture matches.
+    let pts: Vec<(f64, f64)> = matches.iter().map(|(m, _)| if vertical { (m[1], m[1] - m[3]) } else { (m[0], m[0] - m[2]) }).collect();
+    let Some((alpha, beta)) = least_squares(&pts) else { return (0.0, 0.0) };
+    let h = 2;
+    let (nx, ny) = band.axis.normal();
+    let (tx, ty) = band.axis.direction();
+    let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
+    let diag = ((left.width.pow(2) + left.height.pow(2)) as f64).sqrt();
+    let mut lw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
+    let mut rw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
+    let mut scores = Vec::new();
+    let mut frac = [0.0; 2];
+    for (side, edge, dir) in [(0, &band.edge_a, -1.0), (1, &band.edge_b, 1.0)] {
+        let (mut agree, mut total) = (0usize, 0usize);
+        let mut s = -diag;
+        while s < diag {
+            let (cx, cy) = (x0 + s * tx, y0 + s * ty);
+            s += 8.0;
+            let off = -edge.distance(cx, cy) + dir * (h as f64 + 2.5);
+            let (x, y) = ((cx + off * nx).round() as i64, (cy + off * ny).round() as i64);
+            if !window(left, x, y, h, &mut lw) || lw.norm / (lw.vals.len() as f64).sqrt() < 4.0 {
+                continue;
+            }
+            let d = alpha + beta * if vertical { y as f64 } else { x as f64 };
+            let (lo, hi) = (d.round() as i64 - 3, d.round() as i64 + 3);
+            total += 1;
+            if search(&lw, right, x, y, h, lo, hi, vertical, &mut rw, &mut scores).is_some_and(|(_, sc)| sc >= 0.8) {
+                agree += 1;
+            }
+        }
+        frac[side] = if total >= 10 { agree as f64 / total as f64 } else { 0.0 };
+    }
+    (frac[0], frac[1])
+}
+
+fn least_squares(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if pts.len() < 5 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mx, my) = (mx / n, my / n);
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let beta = if sxx > 1e-9 { pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx } else { 0.0 };
+    Some((my - beta * mx, beta))
+}
