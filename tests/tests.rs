@@ -8,4 +8,5 @@ mod calibrate;
 mod cross;
 mod measure;
 mod modbus;
+mod readme;
 mod synth;
