@@ -56,6 +56,13 @@ impl Default for MeasureConfig {
     }
 }
 
+/// Systematic accuracy floor of one fitted silhouette line (px). The edge estimator's lines sit
+/// within about this of the exact silhouette on generated scenes with shading and ice texture
+/// (tests/measure.rs measures 0.07–0.1 px median per station, and whole-line offsets up to a few
+/// tenths where a lit limb is nearly as bright as the sky); shading and texture on real ice are no
+/// kinder, so the reported uncertainty never claims better.
+pub const EDGE_FLOOR_PX: f64 = 0.15;
+
 /// Buffers reused from one measurement to the next.
 #[derive(Default)]
 pub struct Workspace {
@@ -232,8 +239,10 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
     details.fit = Some(CylinderFitSummary { fit });
     let distance_m = fit.axis_point.coords.norm();
     let diameter_mm = 2.0 * fit.radius_m * 1000.0;
-    // Systematic edge terms (px) of both cameras' two edges, as a diameter at the fitted range.
-    let sys_px = 0.5 * (sil_l.a.systematic_px.hypot(sil_l.b.systematic_px) + sil_r.a.systematic_px.hypot(sil_r.b.systematic_px));
+    // Systematic edge terms (px) of both cameras' two edges, as a diameter at the fitted range;
+    // no edge is trusted to better than EDGE_FLOOR_PX.
+    let sys = |e: &super::edges::EdgeFit| e.systematic_px.max(EDGE_FLOOR_PX);
+    let sys_px = 0.5 * (sys(&sil_l.a).hypot(sys(&sil_l.b)) + sys(&sil_r.a).hypot(sys(&sil_r.b)));
     let sys_mm = sys_px * distance_m / rect.focal_px() * 1000.0;
     let sigma_mm = (2.0 * fit.radius_sigma_m * 1000.0).hypot(sys_mm);
     let t = radial_thickness_mm(diameter_mm, cfg.bare_diameter_mm);
