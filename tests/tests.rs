@@ -5,6 +5,7 @@ mod alarm;
 mod board;
 mod calib;
 mod calibrate;
+mod cli;
 mod cross;
 mod measure;
 mod modbus;

@@ -27,6 +27,9 @@ pub struct MeasureArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Write a PNG: both rectified images side by side, matches, edges, axis and the numbers.
+    #[arg(long, value_name = "OUT.png")]
+    pub annotate: Option<PathBuf>,
 }
 
 fn read_image(p: &PathBuf) -> Result<Mat, super::CliError> {
@@ -57,16 +60,26 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     }
     let t0 = Instant::now();
     let rect = Rectifier::new(&calib, left.cols() as u32, left.rows() as u32);
+    let (mut rl, mut rr) = (Mat::default(), Mat::default());
     let (m, details, rect_ms, rect) = match rect {
         Ok(rect) => {
-            let (mut rl, mut rr) = (Mat::default(), Mat::default());
             rect.remap_pair(&left, &right, &mut rl, &mut rr).map_err(|e| super::CliError::Internal(e.to_string()))?;
             let rect_ms = t0.elapsed().as_secs_f64() * 1e3;
             let (m, d) = measure_rectified(&mut Workspace::default(), &rect, &rl, &rr, &[], &cfg);
             (m, d, rect_ms, Some(rect))
         }
-        Err(_) => (crate::measure::Measurement::invalid(crate::measure::Reason::CalibrationMismatch), Default::default(), 0.0, None),
+        Err(_) => {
+            (rl, rr) = (left.clone(), right.clone());
+            (crate::measure::Measurement::invalid(crate::measure::Reason::CalibrationMismatch), Default::default(), 0.0, None)
+        }
     };
+    if let Some(out) = &args.annotate {
+        let img = crate::measure::annotate::side_by_side(&rl, &rr, &details, &m).map_err(|e| super::CliError::Internal(e.to_string()))?;
+        let ok = opencv::imgcodecs::imwrite(out, &img, &opencv::core::Vector::new()).map_err(|e| super::CliError::Input(format!("{}: {e}", out.display())))?;
+        if !ok {
+            return Err(super::CliError::Input(format!("{}: could not write the PNG", out.display())));
+        }
+    }
     let mut timings = serde_json::Map::new();
     timings.insert("rectify".into(), rect_ms.into());
     for (k, v) in &details.timings_ms {

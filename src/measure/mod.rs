@@ -1,5 +1,6 @@
 //! Conductor location, silhouette edges, diameter, ice thickness and load, with uncertainty and quality.
 
+pub mod annotate;
 pub mod cylinder;
 pub mod edges;
 pub mod locate;
