@@ -24,6 +24,7 @@ use tokio::task::JoinHandle;
 pub use map::{json, markdown};
 pub use service::{Command, ModbusService, ServerHandles, ServicePolicy};
 pub use snapshot::{RegisterSnapshot, SnapshotSource};
+pub use tcp::connection as serve_tcp_connection;
 
 /// Errors of the Modbus server.
 #[derive(Debug, thiserror::Error)]

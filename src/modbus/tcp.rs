@@ -14,8 +14,8 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::{TcpListener, TcpStream};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 use tokio::task::JoinSet;
 use tokio::time::timeout;
@@ -66,8 +66,14 @@ fn bad(msg: String) -> io::Error {
 }
 
 /// Serve one connection: one request at a time, in order (pipelined requests are answered in
-/// sequence, none is lost).
-async fn connection(mut s: TcpStream, peer: SocketAddr, svc: &ModbusService, cfg: &TcpConfig) -> io::Result<()> {
+/// sequence, none is lost). Generic over the stream so that the fuzz target (`fuzz/`) runs this
+/// very loop on in-memory bytes; `peer` is only logged.
+pub async fn connection<S: AsyncRead + AsyncWrite + Unpin>(
+    mut s: S,
+    peer: SocketAddr,
+    svc: &ModbusService,
+    cfg: &TcpConfig,
+) -> io::Result<()> {
     let idle = Duration::from_secs_f64(cfg.idle_timeout_s);
     let frame = Duration::from_millis(cfg.frame_timeout_ms);
     let cap = usize::from(cfg.max_mbap_length).min(MAX_PDU_LEN + 1);
