@@ -21,6 +21,8 @@ pub struct TangentPlane {
     pub inward: Vector3<f64>,
     /// 1σ position uncertainty of the plane at the conductor (m).
     pub sigma_m: f64,
+    /// The centre of the camera the plane comes from (m).
+    pub centre: Point3<f64>,
 }
 
 /// The fitted cylinder.
@@ -53,7 +55,8 @@ pub enum FitFailure {
     Degenerate,
 }
 
-/// Fits the cylinder. Planes and points are in the rectified left frame (m).
+/// Fits the cylinder. Planes and points are in the rectified left frame (m); the first two planes
+/// must be one camera's two silhouettes.
 pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -> Result<CylinderFit, FitFailure> {
     if planes.len() < 2 {
         return Err(FitFailure::BadPlanes);
@@ -87,7 +90,8 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -
     }
     let q2: Vec<Vector2<f64>> = points.iter().map(|p| to2(&p.coords)).collect();
 
-    // Initial guess from the first camera's two planes (through the origin) and the points.
+    // Initial guess from the first camera's two planes (through its centre c) and the points.
+    let c = to2(&planes[0].centre.coords);
     let (m1, _, s1, _) = lines[0];
     let (m2, _, s2, _) = lines[1];
     let b = (m1 * s1 + m2 * s2).normalize();
@@ -96,6 +100,7 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -
     let mut rhos: Vec<f64> = q2
         .iter()
         .map(|q| {
+            let q = q - c;
             let qb = q.dot(&b);
             (qb + (qb * qb - cos2 * q.norm_squared()).max(0.0).sqrt()) / cos2
         })
@@ -103,7 +108,7 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -
         .collect();
     let mut x = if rhos.len() >= min_points.max(3) {
         let rho = median(&mut rhos);
-        Vector3::new(rho * b.x, rho * b.y, rho * sin_a)
+        Vector3::new(c.x + rho * b.x, c.y + rho * b.y, rho * sin_a)
     } else if lines.len() >= 3 {
         // Linear solve of the planes alone.
         let mut ata = Matrix3::zeros();
@@ -201,7 +206,7 @@ mod tests {
             let n = (u * sa * -1.0 + v * ca * sgn).normalize();
             let n = if n.dot(&perp) > 0.0 { -n } else { n };
             let n = n * 1.0;
-            TangentPlane { plane: Vector4::new(n.x, n.y, n.z, -n.dot(&centre.coords)), inward: perp, sigma_m: 1e-5 }
+            TangentPlane { plane: Vector4::new(n.x, n.y, n.z, -n.dot(&centre.coords)), inward: perp, sigma_m: 1e-5, centre }
         })
     }
 

@@ -107,7 +107,7 @@ fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
 }
 
 /// The tangent planes of one camera's silhouette, in the rectified left frame.
-fn planes_of(s: &Silhouette, band: &Band, p: &nalgebra::Matrix3x4<f64>, range_m: f64) -> [TangentPlane; 2] {
+fn planes_of(s: &Silhouette, band: &Band, p: &nalgebra::Matrix3x4<f64>, centre: Point3<f64>, range_m: f64) -> [TangentPlane; 2] {
     let f = p[(0, 0)];
     // A pixel on the band's axis near the image centre gives the inward direction.
     let (nx, ny) = band.axis.normal();
@@ -123,7 +123,7 @@ fn planes_of(s: &Silhouette, band: &Band, p: &nalgebra::Matrix3x4<f64>, range_m:
         // (biased by window foreshortening near the limbs) pull the radius; the systematic part
         // enters the reported uncertainty instead.
         let sigma_px = e.rms_px.max(0.02) / (e.points.len().max(1) as f64).sqrt();
-        TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f }
+        TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f, centre }
     })
 }
 
@@ -146,9 +146,17 @@ fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, e
     let edges_failed = |stations: usize| Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) };
     let sil_l = find_edges(gl, &band_l, &ep).map_err(|_| edges_failed(0))?;
     let sil_r = find_edges(gr, &band_r, &ep).map_err(|_| edges_failed(0))?;
-    let stations = sil_l.stations.min(sil_r.stations);
+    // A silhouette seen at too few stations (the background matches the ice there) gives no
+    // plane; one camera's two silhouettes and the points still fix the cylinder.
+    let enough = |e: &super::edges::EdgeFit| e.points.len() >= cfg.min_stations;
+    let stations = sil_l.a.points.len().max(sil_r.a.points.len()).min(sil_l.b.points.len().max(sil_r.b.points.len()));
+    let left_pair = enough(&sil_l.a) && enough(&sil_l.b);
+    let right_pair = enough(&sil_r.a) && enough(&sil_r.b);
+    if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
+        eprintln!("attempt: stations left {} right {}; lines L {:?} {:?} R {:?} {:?}", sil_l.stations, sil_r.stations, sil_l.a.line, sil_l.b.line, sil_r.a.line, sil_r.b.line);
+    }
     details.timings_ms.push(("edges", t1.elapsed().as_secs_f64() * 1e3));
-    if stations < cfg.min_stations {
+    if stations < cfg.min_stations || !(left_pair || right_pair) {
         return Err(edges_failed(stations));
     }
     let t2 = Instant::now();
@@ -163,14 +171,21 @@ fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, e
     }
     let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &texture);
     details.timings_ms.push(("texture", t2.elapsed().as_secs_f64() * 1e3));
-    if outside.0 > 0.5 || outside.1 > 0.5 {
+    if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
+        eprintln!("attempt: {} texture matches, outside agreement {outside:?}", texture.len());
+    }
+    if outside.0 > 0.7 || outside.1 > 0.7 {
         // More conductor beyond a "silhouette": this band is only part of the conductor.
         return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
     }
     let t3 = Instant::now();
+    let centre_r = rect.right_centre_rectified();
     let solve = |range: f64| {
-        let mut planes = planes_of(&sil_l, &band_l, rect.p1(), range).to_vec();
-        planes.extend(planes_of(&sil_r, &band_r, rect.p2(), range));
+        let l = planes_of(&sil_l, &band_l, rect.p1(), Point3::origin(), range);
+        let r = planes_of(&sil_r, &band_r, rect.p2(), centre_r, range);
+        let (first, second, second_edges) = if left_pair { (l, r, [&sil_r.a, &sil_r.b]) } else { (r, l, [&sil_l.a, &sil_l.b]) };
+        let mut planes = first.to_vec();
+        planes.extend(second.iter().zip(second_edges).filter(|(_, e)| enough(e)).map(|(p, _)| *p));
         cylinder::fit(&planes, &points, cfg.min_points)
     };
     let fit = solve(1.0).and_then(|f| solve(f.axis_point.coords.norm()));
