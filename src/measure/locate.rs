@@ -112,11 +112,6 @@ pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> 
     let mut lines = Vector::<Vec2f>::new();
     let min_votes = (small.cols().max(small.rows()) as f64 * 0.25) as i32;
     opencv::imgproc::hough_lines(edges, &mut lines, 1.0, std::f64::consts::PI / 720.0, min_votes.max(10), 0.0, 0.0, 0.0, std::f64::consts::PI)?;
-    if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
-        for l in lines.iter().take(60) {
-            eprintln!("hough θ {:.4} ρ {:.1}", l[1], l[0] as f64 / scale);
-        }
-    }
     let cand: Vec<Line> = lines.iter().take(60).map(|l| Line { rho: l[0] as f64 / scale, theta: l[1] as f64 }).collect();
     let max_gap = grey.rows().max(grey.cols()) as f64 * 0.5;
     let img = Gray::of(grey)?;
@@ -133,9 +128,6 @@ pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> 
             if (b_theta - a.theta).abs() < 1.5_f64.to_radians() && gap > 3.0 && gap < max_gap {
                 let band = Band::from_edges(*a, Line { theta: b_theta, rho: b_rho });
                 let (consistency, steps) = support(&img, &band);
-                if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
-                    eprintln!("pair ρ {:.1} / {:.1} gap {gap:.1}: profile consistency {consistency:.2}, edge steps {steps:.2}", a.rho, b_rho);
-                }
                 if consistency >= 0.6 && steps >= 0.5 {
                     valid.push((gap, steps, band));
                 }

@@ -152,9 +152,6 @@ fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, e
     let stations = sil_l.a.points.len().max(sil_r.a.points.len()).min(sil_l.b.points.len().max(sil_r.b.points.len()));
     let left_pair = enough(&sil_l.a) && enough(&sil_l.b);
     let right_pair = enough(&sil_r.a) && enough(&sil_r.b);
-    if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
-        eprintln!("attempt: stations left {} right {}; lines L {:?} {:?} R {:?} {:?}", sil_l.stations, sil_r.stations, sil_l.a.line, sil_l.b.line, sil_r.a.line, sil_r.b.line);
-    }
     details.timings_ms.push(("edges", t1.elapsed().as_secs_f64() * 1e3));
     if stations < cfg.min_stations || !(left_pair || right_pair) {
         return Err(edges_failed(stations));
@@ -171,9 +168,6 @@ fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, e
     }
     let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &texture);
     details.timings_ms.push(("texture", t2.elapsed().as_secs_f64() * 1e3));
-    if std::env::var_os("ICESIGHT_DEBUG_LOCATE").is_some() {
-        eprintln!("attempt: {} texture matches, outside agreement {outside:?}", texture.len());
-    }
     if outside.0 > 0.7 || outside.1 > 0.7 {
         // More conductor beyond a "silhouette": this band is only part of the conductor.
         return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });

@@ -124,9 +124,6 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
             }
         }
     }
-    if std::env::var_os("ICESIGHT_DEBUG_TEXTURE").is_some() {
-        eprintln!("texture: grid {} coarse {} half window {h} range {lo}..{hi}: {:?}", grid.len(), coarse.len(), &coarse[..coarse.len().min(10)]);
-    }
     let Some((alpha, beta)) = robust_line(&coarse) else { return Vec::new() };
     let mut out = Vec::with_capacity(grid.len());
     for &(x, y, s) in &grid {
