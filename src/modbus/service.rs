@@ -82,6 +82,20 @@ fn range(address: u16, quantity: u16, len: u16) -> Result<(), ExceptionCode> {
     }
 }
 
+/// Exception 02 for a register range that would take one half of a 32-bit value: the map's
+/// convention is that `u32`/`f32` values are read (and written) whole, in one request, so a
+/// client can never combine halves from two different snapshots.
+fn whole_values(table: Table, address: u16, quantity: u16) -> Result<(), ExceptionCode> {
+    let (start, end) = (u32::from(address), u32::from(address) + u32::from(quantity));
+    let inside = |x: u32, p: &Point| x > u32::from(p.address) && x < u32::from(p.address) + u32::from(p.kind.width());
+    let split = points().iter().filter(|p| p.table == table && p.kind.width() > 1).any(|p| inside(start, p) || inside(end, p));
+    if split {
+        Err(ExceptionCode::IllegalDataAddress)
+    } else {
+        Ok(())
+    }
+}
+
 fn slice<T: Copy>(table: &[T], address: u16, quantity: u16) -> Vec<T> {
     let a = usize::from(address);
     table.get(a..a + usize::from(quantity)).map(<[T]>::to_vec).unwrap_or_default()
@@ -141,11 +155,13 @@ impl ModbusService {
             }
             ReadHoldingRegisters(a, q) => {
                 check_read(a, q, MAX_READ_REGISTERS, HOLDING_LEN)?;
+                whole_values(Table::Holding, a, q)?;
                 let regs = settings_to_holding(&self.handles.settings.current());
                 Ok(Response::ReadHoldingRegisters(slice(&regs, a, q)))
             }
             ReadInputRegisters(a, q) => {
                 check_read(a, q, MAX_READ_REGISTERS, INPUT_LEN)?;
+                whole_values(Table::Input, a, q)?;
                 Ok(Response::ReadInputRegisters(slice(&self.input_now(), a, q)))
             }
             WriteSingleCoil(a, v) => {
@@ -165,12 +181,14 @@ impl ModbusService {
             }
             WriteSingleRegister(a, v) => {
                 range(a, 1, HOLDING_LEN)?;
+                whole_values(Table::Holding, a, 1)?;
                 self.write_registers(a, &[v]).await?;
                 Ok(Response::WriteSingleRegister(a, v))
             }
             WriteMultipleRegisters(a, words) => {
                 let q = u16::try_from(words.len()).map_err(|_| ExceptionCode::IllegalDataValue)?;
                 check_read(a, q, MAX_WRITE_REGISTERS, HOLDING_LEN)?;
+                whole_values(Table::Holding, a, q)?;
                 self.write_registers(a, &words).await?;
                 Ok(Response::WriteMultipleRegisters(a, q))
             }
