@@ -11,3 +11,6 @@ mod measure;
 mod modbus;
 mod readme;
 mod synth;
+
+mod capture;
+mod device;

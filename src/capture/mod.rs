@@ -1,8 +1,13 @@
 //! Frame sources: the `FrameSource` trait and its implementations (V4L2, replay, fault injection).
 
+pub mod faulty;
+pub mod frames;
 pub mod replay;
+#[cfg(all(feature = "v4l", target_os = "linux"))]
+pub mod v4l;
 
 use opencv::core::Mat;
+use std::path::Path;
 use std::time::SystemTime;
 
 /// What can go wrong getting a stereo pair.
@@ -98,5 +103,65 @@ pub trait FrameSource: Send {
     /// Reopens the source after a failure; the default does nothing.
     fn reopen(&mut self) -> Result<(), CaptureError> {
         Ok(())
+    }
+    /// The calibration that belongs to the pair delivered last, when the source carries one
+    /// (stored pairs with their own `calib.yml`); `None` means the board's calibration.
+    fn calibration(&self) -> Option<&Path> {
+        None
+    }
+    /// A short name of the pair delivered last (a stored pair's folder), for logs.
+    fn pair_name(&self) -> Option<&str> {
+        None
+    }
+}
+
+impl<S: FrameSource + ?Sized> FrameSource for Box<S> {
+    fn next_into(&mut self, pair: &mut StereoPair) -> Result<(), CaptureError> {
+        (**self).next_into(pair)
+    }
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+    fn reopen(&mut self) -> Result<(), CaptureError> {
+        (**self).reopen()
+    }
+    fn calibration(&self) -> Option<&Path> {
+        (**self).calibration()
+    }
+    fn pair_name(&self) -> Option<&str> {
+        (**self).pair_name()
+    }
+}
+
+/// Stored pairs that report each pair's own calibration and name: [`replay::Replay`] as the
+/// device loop sees it.
+pub struct StoredPairs {
+    replay: replay::Replay,
+}
+
+impl StoredPairs {
+    /// Wraps a replay.
+    pub fn new(replay: replay::Replay) -> StoredPairs {
+        StoredPairs { replay }
+    }
+
+    /// The replay inside.
+    pub fn replay(&self) -> &replay::Replay {
+        &self.replay
+    }
+}
+
+impl FrameSource for StoredPairs {
+    fn next_into(&mut self, pair: &mut StereoPair) -> Result<(), CaptureError> {
+        self.replay.next_into(pair)
+    }
+    fn describe(&self) -> String {
+        self.replay.describe()
+    }
+    fn calibration(&self) -> Option<&Path> {
+        self.replay.current().and_then(|p| p.calib.as_deref())
+    }
+    fn pair_name(&self) -> Option<&str> {
+        self.replay.current().map(|p| p.name.as_str())
     }
 }

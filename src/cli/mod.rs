@@ -1,8 +1,12 @@
 //! The command line: one file per subcommand; `main.rs` only parses and reports.
 
 pub mod calibrate;
+pub mod check;
 pub mod measure;
+pub mod registers;
+pub mod run;
 pub mod simulate;
+pub mod soak;
 pub mod synth;
 
 use clap::{Parser, Subcommand};
@@ -51,6 +55,14 @@ pub enum Command {
     Measure(measure::MeasureArgs),
     /// Run the device loop on stored pairs (host simulation mode).
     Simulate(simulate::SimulateArgs),
+    /// Run the device loop on a board's camera until SIGINT/SIGTERM.
+    Run(run::RunArgs),
+    /// Print the Modbus register map (Markdown, or JSON with --json).
+    Registers(registers::RegistersArgs),
+    /// Validate a board file and its calibration and print what would run.
+    Check(check::CheckArgs),
+    /// Soak the measurement loop on replayed pairs and report memory growth.
+    Soak(soak::SoakArgs),
 }
 
 /// Runs a parsed command line.
@@ -58,6 +70,10 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Synth(a) => synth::run(&a),
         Command::Simulate(a) => simulate::run(&a),
+        Command::Run(a) => run::run(&a),
+        Command::Registers(a) => registers::run(&a),
+        Command::Check(a) => check::run(&a),
+        Command::Soak(a) => soak::run(&a),
         Command::Measure(a) => measure::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
     }

@@ -1,76 +1,115 @@
-//! `icesight simulate`: the device loop on stored pairs (host simulation mode).
+//! `icesight simulate`: the device loop on stored pairs (host simulation mode), printing each
+//! measurement and serving the registers over Modbus TCP; with `--once`, reading them back.
 
-use crate::calib::StereoCalib;
-use crate::capture::replay::Replay;
-use crate::capture::{CaptureError, FrameSource, StereoPair};
-use crate::stereo::Rectifier;
-use opencv::core::Mat;
-use opencv::prelude::*;
+use super::run::{start, Overrides};
+use super::CliError;
+use crate::board::Board;
+use crate::device::Report;
+use crate::measure::Quality;
+use crate::modbus::map::{self, Table};
+use std::io::Write as _;
+use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::time::Instant;
 
 /// Arguments of `icesight simulate`.
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
-    /// Folder of stored pairs (left.png + right.png, folders of them, or left_*/right_* files).
-    #[arg(long, default_value = "fixtures")]
-    pub frames: PathBuf,
-    /// Calibration for every pair [default: each pair's own calib.yml].
+    /// Board file [default: the built-in boards/sim.toml: fixtures/, Modbus 127.0.0.1:1502, every 3 s].
+    #[arg(long)]
+    pub board: Option<PathBuf>,
+    /// Folder of stored pairs (left.png + right.png, folders of them, or left_*/right_* files)
+    /// [default: the board's camera.devices].
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
+    /// Calibration for every pair [default: each pair's own calib.yml, else the board's].
     #[arg(long)]
     pub calib: Option<PathBuf>,
-    /// Replay the pairs once and stop (default: loop forever).
+    /// Replay the pairs once, read the registers back over Modbus TCP, and stop (default: loop
+    /// until Ctrl-C).
     #[arg(long)]
     pub once: bool,
+    /// Modbus TCP address to serve on, e.g. 127.0.0.1:1502 (port 0 picks a free one)
+    /// [default: the board's modbus.tcp].
+    #[arg(long)]
+    pub modbus: Option<SocketAddr>,
+    /// Seconds between measurements [default: the board's measure.interval_s].
+    #[arg(long)]
+    pub interval: Option<f64>,
 }
 
-/// Replays the pairs through the stages that exist and prints what each reports.
-pub fn run(args: &SimulateArgs) -> Result<(), super::CliError> {
-    let input = |e: String| super::CliError::Input(e);
-    let mut source = Replay::open(&args.frames, args.once).map_err(|e| input(e.to_string()))?;
-    let fixed = args.calib.as_ref().map(|p| StereoCalib::load(p).map_err(|e| input(format!("{}: {e}", p.display())))).transpose()?;
-    println!("simulate: {}", source.describe());
-    let mut pair = StereoPair::default();
-    let (mut rl, mut rr) = (Mat::default(), Mat::default());
-    loop {
-        match source.next_into(&mut pair) {
-            Ok(()) => {}
-            Err(CaptureError::EndOfStream) => break,
-            Err(e) => {
-                println!("pair {}: capture error: {e}", pair.sequence + 1);
-                continue;
-            }
-        }
-        let name = source.current().map(|p| p.name.clone()).unwrap_or_default();
-        let calib = match (&fixed, source.current().and_then(|p| p.calib.clone())) {
-            (Some(c), _) => c.clone(),
-            (None, Some(p)) => match StereoCalib::load(&p) {
-                Ok(c) => c,
-                Err(e) => {
-                    println!("{name}: calibration invalid: {e}");
-                    continue;
-                }
-            },
-            (None, None) => {
-                println!("{name}: no calibration (give --calib)");
-                continue;
-            }
-        };
-        let (w, h) = (pair.left.cols() as u32, pair.left.rows() as u32);
-        let t0 = Instant::now();
-        let rect = match Rectifier::new(&calib, w, h).and_then(|r| r.remap_pair(&pair.left, &pair.right, &mut rl, &mut rr).map(|_| r)) {
-            Ok(r) => r,
-            Err(e) => {
-                println!("{name}: rectification failed: {e}");
-                continue;
-            }
-        };
-        println!(
-            "{name}: {w}x{h}, rectified f {:.1} px baseline {:.4} m ({}) in {:.1} ms",
-            rect.focal_px(),
-            rect.baseline_m(),
-            if rect.is_vertical() { "vertical" } else { "horizontal" },
-            t0.elapsed().as_secs_f64() * 1e3
-        );
+/// One line per cycle, only numbers the measurement produced.
+pub fn report_line(r: &Report) -> String {
+    let m = r.measurement;
+    let name = r.pair.unwrap_or("pair");
+    let alarm = format!("alarm {:?}{}", r.alarm.level, r.alarm.fault.map_or(String::new(), |f| format!(" ({f:?})")));
+    if let Some(e) = r.error {
+        return format!("#{} camera fault: {e} | {alarm}", r.count);
     }
+    if m.quality == Quality::Invalid {
+        return format!("#{} {name}: no measurement (reason {:?}) | {alarm}", r.count, m.reason);
+    }
+    format!(
+        "#{} {name}: diameter {:.2} ± {:.2} mm, radial ice {:.2} ± {:.2} mm, load {:.3} kg/m, distance {:.3} m, quality {:?}{}, {} matches, {} stations | {alarm} | {:.0} ms",
+        r.count,
+        m.diameter_mm,
+        m.diameter_sigma_mm,
+        m.radial_thickness_mm,
+        m.radial_thickness_sigma_mm,
+        m.ice_load_kg_per_m,
+        m.distance_m,
+        m.quality,
+        if m.reason == crate::measure::Reason::None { String::new() } else { format!(" ({:?})", m.reason) },
+        m.matches_used,
+        m.stations_used,
+        r.timings.total_ms
+    )
+}
+
+/// The input registers as a table: address, name, value with unit (or n/a).
+pub fn registers_table(regs: &[u16]) -> String {
+    let mut out = String::new();
+    for p in map::points().iter().filter(|p| p.table == Table::Input) {
+        let v = match p.decode(regs) {
+            None => "n/a".to_string(),
+            Some(v) if p.scale < 1.0 => format!("{v:.prec$} {}", p.unit, prec = (-p.scale.log10()).round() as usize),
+            Some(v) if matches!(p.kind, map::Kind::F32) => format!("{v:.3} {}", p.unit),
+            Some(v) => format!("{v} {}", p.unit),
+        };
+        out.push_str(&format!("  IR {:>2}  {:<30} {}\n", p.address, p.name, v.trim_end()));
+    }
+    out
+}
+
+/// Runs the simulation.
+pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
+    let board = match &args.board {
+        Some(p) => Board::load(p),
+        None => Board::embedded_default(),
+    }
+    .map_err(|e| CliError::Input(e.to_string()))?;
+    let o = Overrides { frames: args.frames.as_deref(), calib: args.calib.as_deref(), interval_s: args.interval, modbus: args.modbus, once: args.once };
+    let printer = Box::new(|r: &Report| {
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{}", report_line(r));
+    });
+    let mut device = start(&board, &o, printer)?;
+    match device.tcp_addr() {
+        Some(a) => println!("simulate: board {}, Modbus TCP serving on {a}{}", board.board.name, if args.once { "" } else { " (Ctrl-C to stop)" }),
+        None => println!("simulate: board {}, Modbus TCP disabled", board.board.name),
+    }
+    device.wait().map_err(|e| CliError::Internal(e.to_string()))?;
+    if args.once && device.tcp_addr().is_some() {
+        let regs = device.read_input_registers().map_err(|e| CliError::Internal(e.to_string()))?;
+        let addr = device.tcp_addr().map(|a| a.to_string()).unwrap_or_default();
+        println!("modbus: input registers 0..{} read back over TCP from {addr} (FC 4, as SCADA reads them):", map::INPUT_LEN);
+        print!("{}", registers_table(&regs));
+    }
+    let s = device.shutdown().map_err(|e| CliError::Internal(e.to_string()))?;
+    println!(
+        "simulate: {} measurement(s), {} camera fault(s){}",
+        s.measurements,
+        s.camera_faults,
+        s.peak_rss_bytes.map_or(String::new(), |b| format!(", peak resident memory {:.0} MB", b as f64 / 1e6))
+    );
     Ok(())
 }

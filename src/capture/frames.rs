@@ -1,0 +1,323 @@
+//! Camera logic above the ioctl layer: format negotiation, side-by-side split, MJPEG/YUYV decode,
+//! pairing two devices by timestamp, exposure/gain control plans. Pure functions, tested on the host.
+
+use super::CaptureError;
+use crate::board::PixelFormat;
+use opencv::core::{Mat, Rect};
+use opencv::imgcodecs::{imdecode_to, IMREAD_COLOR};
+use opencv::prelude::*;
+
+/// V4L2 FourCC of Motion JPEG.
+pub const FOURCC_MJPG: [u8; 4] = *b"MJPG";
+/// V4L2 FourCC of YUYV 4:2:2.
+pub const FOURCC_YUYV: [u8; 4] = *b"YUYV";
+
+/// V4L2 `V4L2_CID_EXPOSURE_AUTO` (menu): 1 manual, 3 aperture priority (auto).
+pub const CID_EXPOSURE_AUTO: u32 = 0x009a_0901;
+/// V4L2 `V4L2_CID_EXPOSURE_ABSOLUTE`, in units of 100 µs.
+pub const CID_EXPOSURE_ABSOLUTE: u32 = 0x009a_0902;
+/// V4L2 `V4L2_CID_AUTOGAIN` (boolean).
+pub const CID_AUTOGAIN: u32 = 0x0098_0912;
+/// V4L2 `V4L2_CID_GAIN`, in the driver's units.
+pub const CID_GAIN: u32 = 0x0098_0913;
+/// `V4L2_EXPOSURE_MANUAL`.
+pub const EXPOSURE_MANUAL: i64 = 1;
+/// `V4L2_EXPOSURE_APERTURE_PRIORITY`: the auto mode UVC cameras offer.
+pub const EXPOSURE_APERTURE_PRIORITY: i64 = 3;
+
+/// FourCC of a board pixel format.
+pub fn fourcc_of(p: PixelFormat) -> [u8; 4] {
+    match p {
+        PixelFormat::Mjpeg => FOURCC_MJPG,
+        PixelFormat::Yuyv => FOURCC_YUYV,
+    }
+}
+
+/// A frame size a device offers for one format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SizeOffer {
+    /// Exactly this size (px).
+    Discrete {
+        /// Width (px).
+        width: u32,
+        /// Height (px).
+        height: u32,
+    },
+    /// Any size in a range with a step (px).
+    Stepwise {
+        /// Smallest width (px).
+        min_width: u32,
+        /// Largest width (px).
+        max_width: u32,
+        /// Width step (px).
+        step_width: u32,
+        /// Smallest height (px).
+        min_height: u32,
+        /// Largest height (px).
+        max_height: u32,
+        /// Height step (px).
+        step_height: u32,
+    },
+}
+
+impl SizeOffer {
+    /// True when `width`×`height` is one of the sizes offered.
+    pub fn allows(&self, width: u32, height: u32) -> bool {
+        let fits = |v: u32, lo: u32, hi: u32, step: u32| v >= lo && v <= hi && (v - lo) % step.max(1) == 0;
+        match *self {
+            SizeOffer::Discrete { width: w, height: h } => (w, h) == (width, height),
+            SizeOffer::Stepwise { min_width, max_width, step_width, min_height, max_height, step_height } => {
+                fits(width, min_width, max_width, step_width) && fits(height, min_height, max_height, step_height)
+            }
+        }
+    }
+}
+
+/// One pixel format a device offers, with its sizes (from `VIDIOC_ENUM_FMT` / `ENUM_FRAMESIZES`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FormatOffer {
+    /// FourCC.
+    pub fourcc: [u8; 4],
+    /// Sizes offered for it.
+    pub sizes: Vec<SizeOffer>,
+}
+
+/// The format chosen for a device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Negotiated {
+    /// The format to request.
+    pub pixel_format: PixelFormat,
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+    /// True when the board's format is not offered at this size and the other one is used.
+    pub fallback: bool,
+}
+
+/// Picks the format: the board's at the board's size, else the other decodable format at that
+/// size (the calibration fixes the size, so the size never changes). Errors list what is offered.
+pub fn negotiate(offers: &[FormatOffer], want: PixelFormat, width: u32, height: u32) -> Result<Negotiated, CaptureError> {
+    let other = match want {
+        PixelFormat::Mjpeg => PixelFormat::Yuyv,
+        PixelFormat::Yuyv => PixelFormat::Mjpeg,
+    };
+    for (pf, fallback) in [(want, false), (other, true)] {
+        let fcc = fourcc_of(pf);
+        if offers.iter().any(|o| o.fourcc == fcc && o.sizes.iter().any(|s| s.allows(width, height))) {
+            return Ok(Negotiated { pixel_format: pf, width, height, fallback });
+        }
+    }
+    let listed: Vec<String> = offers.iter().map(|o| String::from_utf8_lossy(&o.fourcc).into_owned()).collect();
+    Err(CaptureError::Config(format!("no MJPG or YUYV format at {width}x{height} px (device offers: {})", listed.join(", "))))
+}
+
+/// Checks what the driver applied after `VIDIOC_S_FMT` against what was asked.
+pub fn check_applied(asked: &Negotiated, fourcc: [u8; 4], width: u32, height: u32) -> Result<(), CaptureError> {
+    if fourcc != fourcc_of(asked.pixel_format) {
+        return Err(CaptureError::Config(format!("driver set format {} instead of {}", String::from_utf8_lossy(&fourcc), String::from_utf8_lossy(&fourcc_of(asked.pixel_format)))));
+    }
+    if (width, height) != (asked.width, asked.height) {
+        return Err(CaptureError::WrongSize { width: width as i32, height: height as i32, expected_width: asked.width as i32, expected_height: asked.height as i32 });
+    }
+    Ok(())
+}
+
+/// A control the device offers: id and integer range (from `VIDIOC_QUERYCTRL`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControlOffer {
+    /// Control id.
+    pub id: u32,
+    /// Smallest value.
+    pub minimum: i64,
+    /// Largest value.
+    pub maximum: i64,
+}
+
+/// The control writes for the board's exposure and gain, clamped to what the device offers, and
+/// one note per request the device cannot honour (logged, not an error: the camera still works).
+pub fn plan_controls(offered: &[ControlOffer], exposure_us: Option<u32>, gain: Option<i32>) -> (Vec<(u32, i64)>, Vec<String>) {
+    let find = |id: u32| offered.iter().find(|c| c.id == id);
+    let (mut writes, mut notes) = (Vec::new(), Vec::new());
+    match (exposure_us, find(CID_EXPOSURE_ABSOLUTE)) {
+        (Some(us), Some(c)) => {
+            if find(CID_EXPOSURE_AUTO).is_some() {
+                writes.push((CID_EXPOSURE_AUTO, EXPOSURE_MANUAL));
+            }
+            // V4L2 exposure_absolute is in 100 µs units.
+            let v = (i64::from(us) + 50) / 100;
+            let clamped = v.clamp(c.minimum, c.maximum);
+            if clamped != v {
+                notes.push(format!("exposure {us} µs clamped to {} µs", clamped * 100));
+            }
+            writes.push((CID_EXPOSURE_ABSOLUTE, clamped));
+        }
+        (Some(us), None) => notes.push(format!("exposure {us} µs requested but the device has no exposure control")),
+        (None, _) => {
+            if find(CID_EXPOSURE_AUTO).is_some() {
+                writes.push((CID_EXPOSURE_AUTO, EXPOSURE_APERTURE_PRIORITY));
+            }
+        }
+    }
+    match (gain, find(CID_GAIN)) {
+        (Some(g), Some(c)) => {
+            if find(CID_AUTOGAIN).is_some() {
+                writes.push((CID_AUTOGAIN, 0));
+            }
+            let clamped = i64::from(g).clamp(c.minimum, c.maximum);
+            if clamped != i64::from(g) {
+                notes.push(format!("gain {g} clamped to {clamped}"));
+            }
+            writes.push((CID_GAIN, clamped));
+        }
+        (Some(g), None) => notes.push(format!("gain {g} requested but the device has no gain control")),
+        (None, _) => {
+            if find(CID_AUTOGAIN).is_some() {
+                writes.push((CID_AUTOGAIN, 1));
+            }
+        }
+    }
+    (writes, notes)
+}
+
+/// The frame size in a JPEG's header (the first SOFn segment before the scan), walking the
+/// marker segments; `None` when the bytes are not a well-formed JPEG header.
+pub fn jpeg_size(bytes: &[u8]) -> Option<(u32, u32)> {
+    if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
+        return None;
+    }
+    let mut i = 2;
+    while i + 4 <= bytes.len() {
+        if bytes[i] != 0xFF {
+            return None;
+        }
+        let m = bytes[i + 1];
+        if m == 0xFF {
+            i += 1; // fill byte
+            continue;
+        }
+        if m == 0x01 || (0xD0..=0xD8).contains(&m) {
+            i += 2; // markers without a length
+            continue;
+        }
+        let len = usize::from(u16::from_be_bytes([bytes[i + 2], bytes[i + 3]]));
+        if len < 2 {
+            return None;
+        }
+        let is_sof = (0xC0..=0xCF).contains(&m) && !matches!(m, 0xC4 | 0xC8 | 0xCC);
+        if is_sof {
+            let seg = bytes.get(i + 4..i + 2 + len)?;
+            if seg.len() < 5 {
+                return None;
+            }
+            let h = u16::from_be_bytes([seg[1], seg[2]]);
+            let w = u16::from_be_bytes([seg[3], seg[4]]);
+            return (w > 0 && h > 0).then_some((u32::from(w), u32::from(h)));
+        }
+        if m == 0xDA || m == 0xD9 {
+            return None; // scan or end before any frame header
+        }
+        i += 2 + len;
+    }
+    None
+}
+
+/// Decodes one MJPEG frame into `out` (8-bit BGR, reused) without copying the bytes.
+///
+/// The header is parsed here first (size checked before decoding): OpenCV leaves `out`
+/// untouched when its decoder rejects a header, which would pass the previous frame off as this
+/// one. Damage inside the entropy-coded data decodes with artefacts, as with any JPEG decoder.
+pub fn decode_mjpeg(bytes: &[u8], width: u32, height: u32, out: &mut Mat, source_name: &str) -> Result<(), CaptureError> {
+    let corrupt = |m: &str| CaptureError::Corrupt { source_name: source_name.to_string(), message: m.to_string() };
+    let (w, h) = jpeg_size(bytes).ok_or_else(|| corrupt("not a JPEG (no frame header)"))?;
+    if (w, h) != (width, height) {
+        return Err(CaptureError::WrongSize { width: w as i32, height: h as i32, expected_width: width as i32, expected_height: height as i32 });
+    }
+    let wrapped = Mat::new_rows_cols_with_data(1, bytes.len() as i32, bytes).map_err(|e| corrupt(&e.to_string()))?;
+    imdecode_to(&wrapped, IMREAD_COLOR, out).map_err(|e| corrupt(&e.to_string()))?;
+    if out.empty() {
+        return Err(corrupt("JPEG did not decode"));
+    }
+    check_size(out, width, height)
+}
+
+/// Converts one YUYV frame (`stride` bytes per row) into `out` (8-bit BGR, reused); the bytes are
+/// wrapped, not copied.
+pub fn decode_yuyv(bytes: &[u8], width: u32, height: u32, stride: u32, out: &mut Mat, source_name: &str) -> Result<(), CaptureError> {
+    let stride = if stride == 0 { width * 2 } else { stride };
+    let need = stride as usize * height as usize;
+    if stride < width * 2 || stride % 2 != 0 || bytes.len() < need || width == 0 || height == 0 {
+        return Err(CaptureError::Corrupt { source_name: source_name.to_string(), message: format!("YUYV frame of {} bytes, need {need} ({width}x{height}, stride {stride})", bytes.len()) });
+    }
+    let flat = Mat::new_rows_cols_with_data(1, need as i32, &bytes[..need])?;
+    let two = flat.reshape(2, height as i32)?;
+    let view = two.roi(Rect::new(0, 0, width as i32, height as i32))?;
+    opencv::imgproc::cvt_color(&view, out, opencv::imgproc::COLOR_YUV2BGR_YUYV, 0)?;
+    Ok(())
+}
+
+/// Errors unless `m` is `width`×`height`.
+pub fn check_size(m: &Mat, width: u32, height: u32) -> Result<(), CaptureError> {
+    if m.cols() != width as i32 || m.rows() != height as i32 {
+        return Err(CaptureError::WrongSize { width: m.cols(), height: m.rows(), expected_width: width as i32, expected_height: height as i32 });
+    }
+    Ok(())
+}
+
+/// Splits a side-by-side frame into its left and right halves (copies into reused, continuous
+/// buffers).
+pub fn split_side_by_side(frame: &Mat, left: &mut Mat, right: &mut Mat) -> Result<(), CaptureError> {
+    let (w, h) = (frame.cols(), frame.rows());
+    if w < 2 || w % 2 != 0 || h < 1 {
+        return Err(CaptureError::WrongSize { width: w, height: h, expected_width: w + w % 2, expected_height: h.max(1) });
+    }
+    let half = w / 2;
+    frame.roi(Rect::new(0, 0, half, h))?.copy_to(left)?;
+    frame.roi(Rect::new(half, 0, half, h))?.copy_to(right)?;
+    Ok(())
+}
+
+/// What to do with the latest left and right frames of two free-running devices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairAction {
+    /// The two frames are one instant: use them.
+    Pair,
+    /// The left frame is older than the tolerance allows: read another left frame.
+    NextLeft,
+    /// The right frame is older: read another right frame.
+    NextRight,
+}
+
+/// Pairing rule for two devices by capture timestamp (µs, same clock): within `tolerance_us`
+/// they pair, otherwise the older one is replaced.
+pub fn pair_action(t_left_us: i64, t_right_us: i64, tolerance_us: i64) -> PairAction {
+    let skew = t_left_us - t_right_us;
+    if skew.abs() <= tolerance_us {
+        PairAction::Pair
+    } else if skew < 0 {
+        PairAction::NextLeft
+    } else {
+        PairAction::NextRight
+    }
+}
+
+/// Most frames read from either device while looking for a pair before giving up: a few frame
+/// periods; two devices at the same rate pair within one or two reads.
+pub const MAX_PAIRING_READS: usize = 6;
+
+/// Pairs two timestamped streams: `next_left`/`next_right` read one more frame and return its
+/// timestamp (µs). Returns the skew (µs) of the pair found, or `Unpaired` after
+/// [`MAX_PAIRING_READS`] reads.
+pub fn pair_streams(mut t_left: i64, mut t_right: i64, tolerance_us: i64, mut next_left: impl FnMut() -> Result<i64, CaptureError>, mut next_right: impl FnMut() -> Result<i64, CaptureError>) -> Result<i64, CaptureError> {
+    for _ in 0..MAX_PAIRING_READS {
+        match pair_action(t_left, t_right, tolerance_us) {
+            PairAction::Pair => return Ok(t_left - t_right),
+            PairAction::NextLeft => t_left = next_left()?,
+            PairAction::NextRight => t_right = next_right()?,
+        }
+    }
+    match pair_action(t_left, t_right, tolerance_us) {
+        PairAction::Pair => Ok(t_left - t_right),
+        _ => Err(CaptureError::Unpaired { skew_ms: (t_left - t_right).unsigned_abs() / 1000, tolerance_ms: tolerance_us.unsigned_abs() / 1000 }),
+    }
+}

@@ -1,0 +1,317 @@
+//! One measurement cycle of the loop (capture → rectify → measure → alarm → snapshot), camera
+//! fault handling with back-off, and the ticks that keep the registers fresh between measurements.
+
+use super::workspace::{Calibrations, Workspace};
+use super::{Backoff, DeviceConfig, DeviceError};
+use crate::alarm::{AlarmMachine, AlarmStatus};
+use crate::capture::{CaptureError, FrameSource};
+use crate::measure::{measure_rectified, MeasureConfig, Measurement, Quality, Reason};
+use crate::modbus::{RegisterSnapshot, SnapshotSource};
+use crate::settings::Settings;
+use opencv::core::Size;
+use opencv::prelude::*;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+
+/// What one call of [`Engine::measure_once`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cycle {
+    /// A measurement was made (valid or not) and published.
+    Measured,
+    /// The camera failed; the fault was published and a retry is scheduled.
+    CameraFault,
+    /// A `--once` replay has no more pairs.
+    EndOfStream,
+}
+
+/// Time spent in each stage of one cycle (ms).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timings {
+    /// Capture (decode included).
+    pub capture_ms: f64,
+    /// Downscale and rectification.
+    pub rectify_ms: f64,
+    /// The measurement.
+    pub measure_ms: f64,
+    /// The whole cycle, publication and annotation included.
+    pub total_ms: f64,
+}
+
+/// What a cycle hands to an observer (the simulation prints it).
+#[derive(Debug)]
+pub struct Report<'a> {
+    /// Measurements made since start (this one included).
+    pub count: u32,
+    /// The stored pair's name, when the source has one.
+    pub pair: Option<&'a str>,
+    /// The measurement (invalid with `CameraFault` when the camera failed).
+    pub measurement: &'a Measurement,
+    /// Alarm status after it.
+    pub alarm: &'a AlarmStatus,
+    /// The capture error, when there was one.
+    pub error: Option<&'a CaptureError>,
+    /// Stage times.
+    pub timings: Timings,
+}
+
+/// Camera health as the loop tracks it.
+#[derive(Debug, Clone, Copy, Default)]
+struct CameraState {
+    failures: u32,
+    needs_reopen: bool,
+}
+
+/// The loop's state and buffers; everything here is allocated in [`Engine::new`].
+pub struct Engine {
+    cfg: DeviceConfig,
+    source: Box<dyn FrameSource>,
+    calibs: Calibrations,
+    ws: Workspace,
+    alarm: AlarmMachine,
+    status: AlarmStatus,
+    settings: watch::Receiver<Settings>,
+    measure_cfg: MeasureConfig,
+    snapshot: watch::Sender<RegisterSnapshot>,
+    started: Instant,
+    count: u32,
+    heartbeat: u16,
+    last: Option<Measurement>,
+    last_at: Option<Instant>,
+    camera: CameraState,
+    interval_s: f64,
+    camera_faults: u32,
+}
+
+/// `v` rounded to `digits` decimals, for log lines that stay numbers in JSON.
+fn round(v: f64, digits: i32) -> f64 {
+    let k = 10f64.powi(digits);
+    (v * k).round() / k
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl Engine {
+    /// An engine over `source`, publishing on `snapshot` and following `settings`.
+    pub fn new(cfg: DeviceConfig, source: Box<dyn FrameSource>, calibs: Calibrations, snapshot: watch::Sender<RegisterSnapshot>, settings: watch::Receiver<Settings>) -> Result<Engine, DeviceError> {
+        cfg.validate()?;
+        let ds = calibs.downscale();
+        let eye = calibs.max_size().map_or(cfg.eye_size, |(w, h)| (w * ds, h * ds));
+        let work = calibs.max_size().unwrap_or((cfg.eye_size.0 / ds, cfg.eye_size.1 / ds));
+        let ws = Workspace::new(eye, work, ds, cfg.diagnostics_dir.as_deref())?;
+        let now = Instant::now();
+        let mut alarm = AlarmMachine::new(cfg.alarm.clone(), 0.0);
+        alarm.set_health(true, !calibs.is_empty());
+        let status = alarm.tick(0.0);
+        let mut e = Engine {
+            measure_cfg: cfg.measure.clone(),
+            interval_s: cfg.interval_s,
+            cfg,
+            source,
+            calibs,
+            ws,
+            alarm,
+            status,
+            settings,
+            snapshot,
+            started: now,
+            count: 0,
+            heartbeat: 0,
+            last: None,
+            last_at: None,
+            camera: CameraState::default(),
+            camera_faults: 0,
+        };
+        let s = *e.settings.borrow_and_update();
+        e.apply_settings(&s, false);
+        e.publish();
+        Ok(e)
+    }
+
+    fn apply_settings(&mut self, s: &Settings, interval_too: bool) {
+        self.measure_cfg.bare_diameter_mm = f64::from(s.bare_diameter_mm);
+        self.measure_cfg.ice_density_kg_m3 = f64::from(s.ice_density_kg_per_m3);
+        if interval_too {
+            self.interval_s = f64::from(s.measurement_interval_s);
+        }
+    }
+
+    /// Takes new settings written over Modbus (thresholds, conductor, interval) into force.
+    fn follow_settings(&mut self) {
+        if self.settings.has_changed().unwrap_or(false) {
+            let s = *self.settings.borrow_and_update();
+            self.apply_settings(&s, true);
+            tracing::info!(interval_s = self.interval_s, warning_mm = s.warning_threshold_mm, alarm_mm = s.alarm_threshold_mm, "settings changed");
+        }
+    }
+
+    fn now_s(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    fn publish(&mut self) {
+        self.heartbeat = self.heartbeat.wrapping_add(1);
+        let snap = RegisterSnapshot::build(&SnapshotSource { measurement: self.last.as_ref(), alarm: &self.status, measurement_count: self.count, heartbeat: self.heartbeat, measured_at: self.last_at });
+        self.snapshot.send_replace(snap);
+    }
+
+    /// The time to wait after a cycle that started at `start`: the interval, or the back-off
+    /// delay while the camera is failing.
+    pub fn next_due(&self, start: Instant) -> Instant {
+        let s = if self.camera.failures > 0 { self.cfg.backoff.delay_s(self.camera.failures) } else { self.interval_s };
+        start + Duration::from_secs_f64(s)
+    }
+
+    /// The measurement interval in force (s).
+    pub fn interval_s(&self) -> f64 {
+        self.interval_s
+    }
+
+    /// Camera retry timing.
+    pub fn backoff(&self) -> Backoff {
+        self.cfg.backoff
+    }
+
+    /// Measurements made so far.
+    pub fn count(&self) -> u32 {
+        self.count
+    }
+
+    /// Cycles that ended in a camera fault.
+    pub fn camera_faults(&self) -> u32 {
+        self.camera_faults
+    }
+
+    /// The last measurement.
+    pub fn last(&self) -> Option<&Measurement> {
+        self.last.as_ref()
+    }
+
+    /// The alarm status published last.
+    pub fn status(&self) -> &AlarmStatus {
+        &self.status
+    }
+
+    /// The loop's buffers.
+    pub fn workspace(&self) -> &Workspace {
+        &self.ws
+    }
+
+    /// Re-evaluates the alarm (staleness) and publishes a fresh heartbeat.
+    pub fn tick(&mut self) {
+        self.follow_settings();
+        self.status = self.alarm.tick(self.now_s());
+        self.publish();
+    }
+
+    /// Operator acknowledge (the `acknowledge_alarm` coil).
+    pub fn acknowledge(&mut self) {
+        self.status = self.alarm.acknowledge(self.now_s());
+        tracing::info!("alarm acknowledged");
+        self.publish();
+    }
+
+    fn camera_failed(&mut self, e: &CaptureError, t0: Instant, observer: &mut dyn FnMut(&Report)) -> Cycle {
+        self.camera.failures = self.camera.failures.saturating_add(1);
+        self.camera.needs_reopen |= matches!(e, CaptureError::Disconnected { .. } | CaptureError::Timeout { .. } | CaptureError::Unpaired { .. });
+        self.camera_faults = self.camera_faults.saturating_add(1);
+        let retry_s = self.cfg.backoff.delay_s(self.camera.failures);
+        tracing::warn!(failures = self.camera.failures, retry_s, "camera fault: {e}");
+        let m = Measurement::invalid(Reason::CameraFault);
+        self.finish(m, None, Some(e), Timings { total_ms: ms(t0), ..Timings::default() }, observer);
+        Cycle::CameraFault
+    }
+
+    fn finish(&mut self, m: Measurement, details: Option<&crate::measure::Details>, error: Option<&CaptureError>, mut timings: Timings, observer: &mut dyn FnMut(&Report)) {
+        let now_s = self.now_s();
+        let th = self.settings.borrow().thresholds();
+        self.status = self.alarm.observe(&m, &th, now_s);
+        self.count = self.count.wrapping_add(1);
+        self.last_at = Some(Instant::now());
+        self.last = Some(m);
+        self.publish();
+        let name = self.source.pair_name().unwrap_or("");
+        if let (Some(d), Some(c), Some(m)) = (details, self.ws.canvas.as_mut(), self.last.as_ref()) {
+            if let Err(e) = c.draw(&self.ws.rect_l, d, m, name, self.count) {
+                tracing::warn!("diagnostic image: {e}");
+            }
+        }
+        let Some(m) = self.last.as_ref() else { return };
+        timings.total_ms = timings.total_ms.max(0.0);
+        if m.quality == Quality::Invalid {
+            tracing::info!(n = self.count, pair = name, quality = "invalid", reason = ?m.reason, alarm = ?self.status.level, fault = ?self.status.fault, total_ms = round(timings.total_ms, 1), "no measurement");
+        } else {
+            tracing::info!(
+                n = self.count, pair = name, diameter_mm = round(m.diameter_mm, 2), sigma_mm = round(m.diameter_sigma_mm, 2),
+                thickness_mm = round(m.radial_thickness_mm, 2), load_kg_per_m = round(m.ice_load_kg_per_m, 3), distance_m = round(m.distance_m, 3),
+                quality = ?m.quality, reason = ?m.reason, matches = m.matches_used, stations = m.stations_used, alarm = ?self.status.level,
+                total_ms = round(timings.total_ms, 1), "measurement"
+            );
+        }
+        observer(&Report { count: self.count, pair: self.source.pair_name(), measurement: m, alarm: &self.status, error, timings });
+    }
+
+    /// One cycle: capture a pair, rectify, measure, update the alarm, publish. A failing camera
+    /// is reopened (when it needs it) and reported as a fault; nothing here fails.
+    pub fn measure_once(&mut self, observer: &mut dyn FnMut(&Report)) -> Cycle {
+        let t0 = Instant::now();
+        self.follow_settings();
+        if self.camera.needs_reopen {
+            if let Err(e) = self.source.reopen() {
+                return self.camera_failed(&e, t0, observer);
+            }
+            self.camera.needs_reopen = false;
+            tracing::info!("camera reopened");
+        }
+        match self.source.next_into(&mut self.ws.pair) {
+            Ok(()) => {}
+            Err(CaptureError::EndOfStream) => return Cycle::EndOfStream,
+            Err(e) => return self.camera_failed(&e, t0, observer),
+        }
+        let capture_ms = ms(t0);
+        let Some(rect) = self.calibs.for_pair(self.source.calibration()) else {
+            self.camera.failures = 0;
+            let m = Measurement::invalid(Reason::CalibrationInvalid);
+            self.finish(m, None, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
+            return Cycle::Measured;
+        };
+        let ds = self.calibs.downscale();
+        let (rw, rh) = rect.size();
+        let (ew, eh) = (rw * ds, rh * ds);
+        let p = &self.ws.pair;
+        for (w, h) in [(p.left.cols(), p.left.rows()), (p.right.cols(), p.right.rows())] {
+            if w != ew as i32 || h != eh as i32 {
+                let e = CaptureError::WrongSize { width: w, height: h, expected_width: ew as i32, expected_height: eh as i32 };
+                return self.camera_failed(&e, t0, observer);
+            }
+        }
+        if self.camera.failures > 0 {
+            tracing::info!(after_failures = self.camera.failures, "camera back");
+            self.camera.failures = 0;
+        }
+        let t1 = Instant::now();
+        let ws = &mut self.ws;
+        let rectified = if ds > 1 {
+            let sz = Size::new(rw as i32, rh as i32);
+            opencv::imgproc::resize(&ws.pair.left, &mut ws.small_l, sz, 0.0, 0.0, opencv::imgproc::INTER_AREA)
+                .and_then(|_| opencv::imgproc::resize(&ws.pair.right, &mut ws.small_r, sz, 0.0, 0.0, opencv::imgproc::INTER_AREA))
+                .map_err(crate::stereo::StereoError::from)
+                .and_then(|_| rect.remap_pair(&ws.small_l, &ws.small_r, &mut ws.rect_l, &mut ws.rect_r))
+        } else {
+            rect.remap_pair(&ws.pair.left, &ws.pair.right, &mut ws.rect_l, &mut ws.rect_r)
+        };
+        if let Err(e) = rectified {
+            tracing::warn!("rectification failed: {e}");
+            let m = Measurement::invalid(Reason::CalibrationMismatch);
+            self.finish(m, None, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
+            return Cycle::Measured;
+        }
+        let rectify_ms = ms(t1);
+        let t2 = Instant::now();
+        let (m, details) = measure_rectified(&mut ws.measure, rect, &ws.rect_l, &ws.rect_r, &[], &self.measure_cfg);
+        let measure_ms = ms(t2);
+        self.finish(m, Some(&details), None, Timings { capture_ms, rectify_ms, measure_ms, total_ms: ms(t0) }, observer);
+        Cycle::Measured
+    }
+}

@@ -1,0 +1,276 @@
+//! The device loop end to end: replayed pairs through capture → rectify → measure → alarm →
+//! Modbus, read back with a real client; a camera lost and back; heap allocations per measurement;
+//! the soak; the README's main command.
+
+use icesight::board::Board;
+use icesight::capture::faulty::{Fault, Faulty, Schedule};
+use icesight::device::{source, Backoff, Calibrations, Device, DeviceConfig, Engine, Report};
+use icesight::measure::Quality;
+use icesight::modbus::map::{self, INPUT_LEN};
+use icesight::modbus::RegisterSnapshot;
+use icesight::settings::SettingsStore;
+use icesight::synth::{self, Preset, SceneConfig};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio_modbus::prelude::*;
+
+// ---- a counting allocator: counts only on threads that opt in, so parallel tests do not interfere.
+struct Counting;
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+// SAFETY: forwards every call to the system allocator unchanged; the counter is a const
+// thread-local without destructor, which never allocates.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        let _ = COUNTING.try_with(|c| c.get() && ALLOCS.try_with(|a| a.set(a.get() + 1)).is_ok());
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        let _ = COUNTING.try_with(|c| c.get() && ALLOCS.try_with(|a| a.set(a.get() + 1)).is_ok());
+        System.realloc(p, l, n)
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Heap allocations (Rust side) made by `f` on this thread.
+fn allocations(f: impl FnOnce()) -> u64 {
+    let before = ALLOCS.with(Cell::get);
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCS.with(Cell::get) - before
+}
+
+/// Two small lab scenes (a quarter of 1280×960) with calib.yml and truth.json, rendered once.
+fn small_scenes(name: &str) -> PathBuf {
+    let dir = crate::common::scratch(name);
+    for (sub, seed, raw) in [("a", 1u64, false), ("b", 2, true)] {
+        let mut c = SceneConfig::preset(Preset::Lab, seed);
+        (c.width, c.height, c.focal_px, c.raw) = (320, 240, c.focal_px / 4.0, raw);
+        synth::render(&c).expect("render").write(&dir.join(sub)).expect("write");
+    }
+    dir
+}
+
+fn config(port0: bool, interval_s: f64, dir: &Path) -> DeviceConfig {
+    let board = Board::embedded_default().expect("sim board");
+    let mut cfg = DeviceConfig::from_board(&board).expect("config");
+    cfg.interval_s = interval_s;
+    cfg.interval_from_settings = false;
+    cfg.settings_path = Some(dir.join("settings.bin"));
+    cfg.diagnostics_dir = Some(dir.join("diagnostics"));
+    if port0 {
+        cfg.modbus.tcp.port = 0;
+    }
+    cfg
+}
+
+fn calibs_for(opened: &source::Opened, cfg: &DeviceConfig) -> Calibrations {
+    let default = opened.pair_calibrations.first().cloned().unwrap_or_else(|| cfg.calibration.clone());
+    Calibrations::load(&default, &opened.pair_calibrations, false, cfg.eye_size, cfg.downscale)
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime")
+}
+
+async fn read_inputs(addr: std::net::SocketAddr) -> Result<Vec<u16>, String> {
+    let mut ctx = tokio::time::timeout(Duration::from_secs(3), tcp::connect(addr)).await.map_err(|_| "connect timeout")?.map_err(|e| e.to_string())?;
+    let r = tokio::time::timeout(Duration::from_secs(3), ctx.read_input_registers(0, INPUT_LEN)).await.map_err(|_| "read timeout")?;
+    let regs = r.map_err(|e| e.to_string())?.map_err(|e| format!("exception {e:?}"))?;
+    let _ = ctx.disconnect().await;
+    Ok(regs)
+}
+
+fn value(regs: &[u16], p: &map::Point) -> Option<f64> {
+    p.decode(regs)
+}
+
+#[test]
+fn loop_serves_the_measured_diameter_within_one_millimetre_of_truth() {
+    let dir = crate::common::scratch("device-e2e");
+    let pair = crate::common::fixtures().join("lab-1");
+    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(pair.join("truth.json")).expect("truth")).expect("json");
+    let truth_mm = truth["diameter_mm"].as_f64().expect("diameter_mm");
+    // A long interval: the first measurement is immediate, the second only comes from the coil.
+    let cfg = config(true, 60.0, &dir);
+    let opened = source::stored(&pair, false).expect("stored pair");
+    let calibs = calibs_for(&opened, &cfg);
+    let device = Device::start(cfg, opened.source, calibs, false, Box::new(|_| {})).expect("device starts");
+    let addr = device.tcp_addr().expect("tcp");
+    let rt = rt();
+    let regs = rt.block_on(async {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let regs = read_inputs(addr).await.expect("registers answered");
+            if value(&regs, &map::MEASUREMENT_COUNT) >= Some(1.0) || Instant::now() > deadline {
+                return regs;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
+    let d = value(&regs, &map::DIAMETER_MM_F32).expect("a diameter is served");
+    let sigma = value(&regs, &map::DIAMETER_SIGMA_MM_F32).expect("sigma");
+    eprintln!("served D {d:.3} ± {sigma:.3} mm, truth {truth_mm} mm");
+    assert!((d - truth_mm).abs() < 1.0, "D {d} vs truth {truth_mm}");
+    assert!((d - value(&regs, &map::DIAMETER_MM).expect("u16 form")).abs() <= 0.05 + 1e-9);
+    assert_eq!(value(&regs, &map::QUALITY), Some(0.0));
+    assert_eq!(value(&regs, &map::FAULT_CODE), Some(0.0));
+    // The "measure now" coil triggers a measurement long before the 60 s interval.
+    let count = rt.block_on(async {
+        let mut ctx = tcp::connect(addr).await.expect("connect");
+        ctx.write_single_coil(map::MEASURE_NOW.address, true).await.expect("io").expect("coil accepted");
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let regs = read_inputs(addr).await.expect("registers");
+            let n = value(&regs, &map::MEASUREMENT_COUNT).unwrap_or(0.0);
+            if n >= 2.0 || Instant::now() > deadline {
+                return n;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    });
+    assert_eq!(count, 2.0, "measure_now coil");
+    let png = dir.join("diagnostics").join(icesight::device::annotate::LATEST_PNG);
+    assert!(std::fs::metadata(&png).map(|m| m.len() > 1000).unwrap_or(false), "annotated PNG at {}", png.display());
+    assert_eq!(std::fs::read_dir(dir.join("diagnostics")).expect("dir").count(), 1, "one file, overwritten");
+    let summary = device.shutdown().expect("clean shutdown");
+    assert_eq!(summary.measurements, 2);
+    assert!(dir.join("settings.bin").is_file(), "settings saved at shutdown");
+}
+
+/// Camera lost for 10 attempts then back, at a 0.2 s interval: the fault is published at the
+/// first failed capture, every poll is answered, and the fault clears once frames return.
+#[test]
+fn camera_lost_for_ten_intervals_is_a_fault_then_clears() {
+    let dir = small_scenes("device-fault");
+    let mut cfg = config(true, 0.2, &dir);
+    cfg.backoff = Backoff { first_s: 0.2, max_s: 0.4 };
+    cfg.diagnostics_dir = None;
+    let opened = source::stored(&dir, false).expect("stored");
+    let calibs = calibs_for(&opened, &cfg);
+    let faulty = Faulty::new(opened.source, Schedule::new().at(5, Fault::Vanish { attempts: 10 }));
+    let reports: Arc<Mutex<Vec<(Instant, bool, Quality)>>> = Arc::default();
+    let r2 = Arc::clone(&reports);
+    let observer = Box::new(move |r: &Report| {
+        if let Ok(mut v) = r2.lock() {
+            v.push((Instant::now(), r.error.is_some(), r.measurement.quality));
+        }
+    });
+    let device = Device::start(cfg, Box::new(faulty), calibs, false, observer).expect("device");
+    let addr = device.tcp_addr().expect("tcp");
+    // Poll every 20 ms until the fault has come and gone and three good measurements followed.
+    let polls = rt().block_on(async {
+        let mut seen = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(40);
+        let (mut faulted, mut cleared_at) = (false, None);
+        while Instant::now() < deadline {
+            let regs = read_inputs(addr).await.expect("answered throughout");
+            let fault = value(&regs, &map::FAULT_CODE) == Some(1.0);
+            let n = value(&regs, &map::MEASUREMENT_COUNT).unwrap_or(0.0);
+            faulted |= fault;
+            if faulted && !fault && cleared_at.is_none() {
+                cleared_at = Some(n);
+            }
+            seen.push((fault, value(&regs, &map::CAMERA_HEALTH), value(&regs, &map::QUALITY)));
+            if cleared_at.is_some_and(|c| n >= c + 3.0) {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        seen
+    });
+    let summary = device.shutdown().expect("no crash: clean shutdown");
+    let reports = reports.lock().map(|v| v.clone()).unwrap_or_default();
+    let first_fault = reports.iter().position(|r| r.1).expect("a camera fault was reported");
+    let gap = reports[first_fault].0 - reports[first_fault - 1].0;
+    eprintln!("{} cycles, {} camera faults, first fault {:.0} ms after the last good pair; {} polls", reports.len(), summary.camera_faults, gap.as_secs_f64() * 1e3, polls.len());
+    assert!(gap.as_secs_f64() < 0.2 + 0.25, "the failed capture came one interval after the last good one");
+    assert_eq!(summary.camera_faults, 10, "ten failed attempts (reopen included)");
+    assert!(polls.iter().any(|p| p.0 && p.1 == Some(1.0) && p.2 == Some(2.0)), "fault, camera failed, quality invalid seen over Modbus");
+    let last = polls.last().expect("polled");
+    assert_eq!((last.0, last.1, last.2), (false, Some(0.0), Some(0.0)), "cleared after recovery");
+    assert!(reports[first_fault..].iter().any(|r| !r.1 && r.2 == Quality::Ok), "measuring again");
+}
+
+/// Heap allocations per measurement in steady state, counted on the loop's own thread. The
+/// loop's path (capture, rectify, alarm, snapshot) allocates nothing; the annotation a handful
+/// (7 measured: the `opencv` crate copies each `&str` argument, three text lines and the ".png"
+/// extension, into a C string); `measure_rectified` a fixed number per pair (its internal vectors:
+/// see the issue-6 report), checked here to be constant from one measurement to the next.
+#[test]
+fn steady_state_allocations_per_measurement() {
+    let dir = small_scenes("device-alloc");
+    let pair = dir.join("b");
+    let mut counts = Vec::new();
+    for annotate in [false, true] {
+        let mut cfg = config(true, 1.0, &dir);
+        cfg.settings_path = None;
+        cfg.diagnostics_dir = annotate.then(|| dir.join("diagnostics"));
+        let opened = source::stored(&pair, false).expect("stored");
+        let calibs = calibs_for(&opened, &cfg);
+        let store = SettingsStore::in_memory(cfg.default_settings());
+        let (tx, rx) = tokio::sync::watch::channel(RegisterSnapshot::empty());
+        let mut engine = Engine::new(cfg, opened.source, calibs, tx, store.subscribe()).expect("engine");
+        let mut noop = |_: &Report| {};
+        for _ in 0..10 {
+            engine.measure_once(&mut noop);
+        }
+        let per: Vec<u64> = (0..5).map(|_| allocations(|| { engine.measure_once(&mut noop); })).collect();
+        assert!(engine.last().is_some_and(|m| m.quality == Quality::Ok), "the steady state measures");
+        assert_eq!(rx.borrow().input[usize::from(map::MEASUREMENT_COUNT.address) + 1], 15, "published every measurement");
+        // The measurement alone on the same rectified pair.
+        let ws = engine.workspace();
+        let (l, r) = (ws.rect_l.clone(), ws.rect_r.clone());
+        let rect = icesight::stereo::Rectifier::new(&icesight::calib::StereoCalib::load(&pair.join("calib.yml")).expect("calib"), 320, 240).expect("rect");
+        let mut mws = icesight::measure::Workspace::default();
+        let cfgm = icesight::measure::MeasureConfig::default();
+        let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm);
+        let measure: Vec<u64> = (0..3).map(|_| allocations(|| { let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm); })).collect();
+        eprintln!("annotate {annotate}: cycle {per:?}, measure_rectified alone {measure:?} Rust heap allocations");
+        assert!(per.iter().all(|&n| n == per[0]) && measure.iter().all(|&n| n == measure[0]), "a fixed count per measurement, no growth");
+        counts.push(per[0] - measure[0]);
+    }
+    assert_eq!(counts[0], 0, "capture, rectify, alarm and snapshot allocate nothing");
+    assert!(counts[1] <= 8, "annotation: a few C strings per image, got {}", counts[1]);
+}
+
+#[test]
+fn soak_two_thousand_measurements_grow_resident_memory_less_than_one_megabyte() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_icesight"))
+        .args(["soak", "--measurements", "2000", "--max-growth-kb", "1024"])
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("runs icesight soak");
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "soak failed");
+    assert!(text.contains("growth"), "figures printed");
+}
+
+#[test]
+fn readme_main_command_prints_measurements_and_served_registers() {
+    let dir = crate::common::scratch("device-readme");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_icesight"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["simulate", "--once", "--modbus", "127.0.0.1:0", "--interval", "0.2"])
+        .env("RUST_LOG", "warn")
+        .env("TMPDIR", &dir)
+        .output()
+        .expect("runs icesight simulate");
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("{text}");
+    assert!(out.status.success(), "exit 0: {}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(text.lines().filter(|l| l.contains(": diameter ")).count(), 2, "one line per bundled pair");
+    assert!(text.contains("read back over TCP") && text.contains("diameter_mm_f32"), "registers served and read back");
+    assert!(!text.contains("NaN"), "never a made-up number");
+}
