@@ -6,6 +6,7 @@
 //! deserialized, so every key of the merged document must be known. Relative paths *inside* the
 //! board (`[paths]`, replay folders) are relative to the working directory of the process: the
 //! systemd unit runs in `/var/lib/icesight`, the simulation from the repository root.
+#![forbid(unsafe_code)]
 
 use crate::calib::{CalibError, StereoCalib};
 use serde::{Deserialize, Serialize};

@@ -4,6 +4,7 @@
 //! Saving writes `<file>.tmp`, fsyncs it, renames it over the file and fsyncs the folder, so a
 //! power cut leaves either the old or the new file. Loading never fails: a missing, truncated or
 //! corrupt file gives the defaults and `defaulted = true`, which the register map shows.
+#![forbid(unsafe_code)]
 
 use std::fs::{self, File};
 use std::io::Write;

@@ -4,6 +4,7 @@
 //! whole state machine is tested on the host. The device loop owns one [`AlarmMachine`], feeds it
 //! each [`crate::measure::Measurement`] and calls [`AlarmMachine::tick`] between measurements so a
 //! stale pipeline turns into a fault even when no measurement arrives.
+#![forbid(unsafe_code)]
 
 mod machine;
 mod rate;

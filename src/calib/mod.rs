@@ -1,6 +1,7 @@
 //! Stereo calibrations: the typed form, its checks, OpenCV FileStorage YAML and the compact device form.
 //!
 //! Convention (OpenCV's): `X_right = R · X_left + T`, T in metres.
+#![forbid(unsafe_code)]
 
 pub mod calibrate;
 mod compact;

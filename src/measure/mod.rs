@@ -1,4 +1,5 @@
 //! Conductor location, silhouette edges, diameter, ice thickness and load, with uncertainty and quality.
+#![forbid(unsafe_code)]
 
 pub mod annotate;
 pub mod cylinder;

@@ -4,6 +4,7 @@
 //! (and every tick); the server answers every read from the latest one and never waits for the
 //! pipeline. Settings writes are validated, persisted and published through the
 //! [`crate::settings::SettingsStore`]; command coils arrive as [`Command`]s on an `mpsc` channel.
+#![forbid(unsafe_code)]
 
 pub mod map;
 mod pdu;

@@ -1,4 +1,5 @@
 //! The scene generator: calibrated stereo pairs of an iced conductor with exact ground truth.
+#![forbid(unsafe_code)]
 
 pub mod chessboard;
 mod config;
