@@ -48,6 +48,11 @@ pub struct CropConfig {
     pub min_elongation: f64,
     /// Smallest area of a candidate as a fraction of the image. Default 0.002.
     pub min_area_fraction: f64,
+    /// Also build a detection mask: the chosen component eroded by `mask_erode_px`, so that no key
+    /// point sits on the silhouette, where the two views see different backgrounds. Default true.
+    pub mask_features: bool,
+    /// Erosion of the detection mask at full input resolution (px, scaled by `s`). Default 8.
+    pub mask_erode_px: f64,
 }
 
 impl Default for CropConfig {
@@ -63,6 +68,8 @@ impl Default for CropConfig {
             max_border_fraction: 0.15,
             min_elongation: 4.0,
             min_area_fraction: 0.002,
+            mask_features: true,
+            mask_erode_px: 8.0,
         }
     }
 }
@@ -77,7 +84,8 @@ impl CropConfig {
         check_range("crop.margin_widths", self.margin_widths, 0.0, 10.0)?;
         check_range("crop.max_border_fraction", self.max_border_fraction, 0.0, 1.0)?;
         check_range("crop.min_elongation", self.min_elongation, 1.0, 1000.0)?;
-        check_range("crop.min_area_fraction", self.min_area_fraction, 0.0, 1.0)
+        check_range("crop.min_area_fraction", self.min_area_fraction, 0.0, 1.0)?;
+        check_range("crop.mask_erode_px", self.mask_erode_px, 0.0, 200.0)
     }
 }
 
@@ -90,6 +98,8 @@ pub struct Crop {
     pub found: bool,
     /// Elongation of the chosen component (1 when none).
     pub elongation: f64,
+    /// True when [`Cropper::mask`] holds a detection mask for this crop.
+    pub masked: bool,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -114,12 +124,15 @@ pub struct Cropper {
     stats: Mat,
     centroids: Mat,
     acc: Vec<Moments>,
+    mask_small: Mat,
+    eroded: Mat,
+    mask: Mat,
 }
 
 impl Cropper {
     /// Finds the conductor crop of an 8-bit image (1 or 3 channels). `scale` is `s`.
     pub fn find(&mut self, cfg: &CropConfig, src: &Mat, scale: f64) -> Result<Crop, PipelineError> {
-        let full = Crop { rect: Rect::new(0, 0, src.cols(), src.rows()), found: false, elongation: 1.0 };
+        let full = Crop { rect: Rect::new(0, 0, src.cols(), src.rows()), found: false, elongation: 1.0, masked: false };
         if !cfg.enabled || src.cols() < 8 || src.rows() < 8 {
             return Ok(full);
         }
@@ -143,7 +156,7 @@ impl Cropper {
         };
         let (w, h) = (size.width, size.height);
         let perimeter = (2 * (w + h) - 4).max(1) as f64;
-        let mut best: Option<(f64, Rect, f64, f64)> = None; // score, bbox (small px), elongation, minor width
+        let mut best: Option<(f64, Rect, f64, f64, i32, i32)> = None; // score, bbox (small px), elongation, minor width, polarity, label
         for polarity in [imgproc::THRESH_BINARY, imgproc::THRESH_BINARY_INV] {
             imgproc::threshold(&self.blurred, &mut self.bin, t, 255.0, polarity)?;
             let n = imgproc::connected_components_with_stats(&self.bin, &mut self.labels, &mut self.stats, &mut self.centroids, 8, core::CV_32S)?;
@@ -193,11 +206,11 @@ impl Cropper {
                 if best.map_or(true, |b| score > b.0) {
                     let st = |c: i32| self.stats.at_2d::<i32>(l as i32, c).copied();
                     let r = Rect::new(st(imgproc::CC_STAT_LEFT)?, st(imgproc::CC_STAT_TOP)?, st(imgproc::CC_STAT_WIDTH)?, st(imgproc::CC_STAT_HEIGHT)?);
-                    best = Some((score, r, elong, (12.0 * l2).sqrt()));
+                    best = Some((score, r, elong, (12.0 * l2).sqrt(), polarity, l as i32));
                 }
             }
         }
-        let Some((_, r, elongation, minor)) = best else { return Ok(full) };
+        let Some((_, r, elongation, minor, polarity, label)) = best else { return Ok(full) };
         let margin = cfg.margin_px * scale + cfg.margin_widths * minor * f;
         let x0 = ((r.x as f64 * f - margin).floor() as i32).max(0);
         let y0 = ((r.y as f64 * f - margin).floor() as i32).max(0);
@@ -206,7 +219,34 @@ impl Cropper {
         if x1 - x0 < 8 || y1 - y0 < 8 {
             return Ok(full);
         }
-        Ok(Crop { rect: Rect::new(x0, y0, x1 - x0, y1 - y0), found: true, elongation })
+        let rect = Rect::new(x0, y0, x1 - x0, y1 - y0);
+        let masked = cfg.mask_features && self.build_mask(cfg, t, polarity, label, f, scale, rect, size, src.size()?)?;
+        Ok(Crop { rect, found: true, elongation, masked })
+    }
+
+    /// The detection mask of the last crop (crop-sized, 255 = detect), when `Crop::masked`.
+    pub fn mask(&self) -> &Mat {
+        &self.mask
+    }
+
+    /// Rebuilds the chosen component, erodes it and scales it to the crop rectangle.
+    #[allow(clippy::too_many_arguments)]
+    fn build_mask(&mut self, cfg: &CropConfig, t: f64, polarity: i32, label: i32, f: f64, scale: f64, rect: Rect, small: Size, full: Size) -> Result<bool, PipelineError> {
+        imgproc::threshold(&self.blurred, &mut self.bin, t, 255.0, polarity)?;
+        imgproc::connected_components_with_stats(&self.bin, &mut self.labels, &mut self.stats, &mut self.centroids, 8, core::CV_32S)?;
+        core::compare(&self.labels, &core::Scalar::all(label as f64), &mut self.mask_small, core::CMP_EQ)?;
+        let e = (cfg.mask_erode_px * scale / f).round() as i32;
+        if e > 0 {
+            let k = imgproc::get_structuring_element(imgproc::MORPH_ELLIPSE, Size::new(2 * e + 1, 2 * e + 1), core::Point::new(-1, -1))?;
+            imgproc::erode(&self.mask_small, &mut self.eroded, &k, core::Point::new(-1, -1), 1, core::BORDER_CONSTANT, core::Scalar::all(255.0))?;
+        } else {
+            self.mask_small.copy_to(&mut self.eroded)?;
+        }
+        // Crop pixel (u, v) ↦ small-image pixel ((x + ½)/fx − ½, (y + ½)/fy − ½), x = rect.x + u.
+        let (fx, fy) = (full.width as f64 / small.width as f64, full.height as f64 / small.height as f64);
+        let m = core::Mat::from_slice_2d(&[[1.0 / fx, 0.0, (rect.x as f64 + 0.5) / fx - 0.5], [0.0, 1.0 / fy, (rect.y as f64 + 0.5) / fy - 0.5]])?;
+        imgproc::warp_affine(&self.eroded, &mut self.mask, &m, rect.size(), imgproc::INTER_NEAREST | imgproc::WARP_INVERSE_MAP, core::BORDER_CONSTANT, core::Scalar::all(0.0))?;
+        Ok(core::count_non_zero(&self.mask)? > 0)
     }
 }
 
@@ -233,11 +273,20 @@ mod tests {
     #[test]
     fn crop_contains_conductor_not_sky() {
         let (img, truth) = scene();
-        let crop = Cropper::default().find(&CropConfig { margin_px: 4.0, ..Default::default() }, &img, 1.0).unwrap();
+        let crop = Cropper::default().find(&CropConfig { margin_px: 4.0, mask_erode_px: 2.0, ..Default::default() }, &img, 1.0).unwrap();
         assert!(crop.found, "no conductor found");
         let r = crop.rect;
         assert!(r.x <= truth.x && r.y <= truth.y && r.x + r.width >= truth.x + truth.width && r.y + r.height >= truth.y + truth.height, "crop {r:?} misses {truth:?}");
         assert!(r.height < 160, "crop {r:?} is not tight: it took the sky");
+        // The detection mask lies on the conductor, away from its silhouette.
+        assert!(crop.masked);
+        let mut c = Cropper::default();
+        let crop = c.find(&CropConfig { margin_px: 4.0, mask_erode_px: 2.0, ..Default::default() }, &img, 1.0).unwrap();
+        let m = c.mask();
+        assert_eq!((m.cols(), m.rows()), (crop.rect.width, crop.rect.height));
+        let at = |x: i32, y: i32| *m.at_2d::<u8>(y - crop.rect.y, x - crop.rect.x).unwrap();
+        assert_eq!(at(200, 125), 255, "conductor axis not in the mask");
+        assert_eq!(at(200, 100), 0, "sky above the conductor in the mask");
     }
 
     #[test]

@@ -25,7 +25,8 @@ pub enum Detector {
 pub struct FeatureConfig {
     /// Run detection; off = no key points (the pair yields no matches). Default true.
     pub enabled: bool,
-    /// Detector(s). Default hybrid (the paper's ORB + SIFT).
+    /// Detector(s). Default SIFT (icesight: on the lab suite it beat the hybrid set, whose ORB
+    /// corners crowd the conductor with poorly repeatable points); the paper's preset uses hybrid.
     pub detector: Detector,
     /// ORB `nfeatures` (count). Default 3000.
     pub orb_features: i32,
@@ -35,31 +36,49 @@ pub struct FeatureConfig {
     pub orb_levels: i32,
     /// ORB pyramid scale factor. Default 1.2 (OpenCV's).
     pub orb_scale_factor: f64,
-    /// SIFT contrast threshold (unitless, OpenCV's). Default 0.04.
+    /// SIFT contrast threshold (unitless, OpenCV's). Default 0.005 (icesight: the ice texture is
+    /// faint, and low light leaves little contrast); OpenCV's and the paper's 0.04 in their presets.
     pub sift_contrast_threshold: f64,
     /// SIFT edge threshold (OpenCV's). Default 10.
     pub sift_edge_threshold: f64,
-    /// Cap on key points per image over all detectors, strongest kept (count). Default 4000.
+    /// Cap on key points per image over all detectors, strongest kept (count). Default 800
+    /// (icesight: fewer, stronger points are more repeatable); 4000 in the other presets.
     pub max_per_image: i32,
+    /// Hybrid only: describe the ORB key points with SIFT too, so that every key point lives in
+    /// one descriptor space and any left point can match any right one (icesight). Default false
+    /// (the paper: ORB with ORB, SIFT with SIFT).
+    pub sift_describes_all: bool,
+    /// Support size given to ORB key points described by SIFT (px, working image). Default 12.
+    pub orb_sift_size_px: f32,
+    /// ORB key points closer than this to a SIFT key point are dropped as duplicates (px). Default 1.5.
+    pub duplicate_px: f32,
 }
 
 impl Default for FeatureConfig {
     fn default() -> Self {
         FeatureConfig {
             enabled: true,
-            detector: Detector::Hybrid,
+            detector: Detector::Sift,
             orb_features: 3000,
             orb_fast_threshold: 20,
             orb_levels: 8,
             orb_scale_factor: 1.2,
-            sift_contrast_threshold: 0.04,
+            sift_contrast_threshold: 0.005,
             sift_edge_threshold: 10.0,
-            max_per_image: 4000,
+            max_per_image: 800,
+            sift_describes_all: false,
+            orb_sift_size_px: 12.0,
+            duplicate_px: 1.5,
         }
     }
 }
 
 impl FeatureConfig {
+    /// OpenCV's detector defaults with a given detector, capped at 4000: the paper and baselines.
+    pub fn opencv(detector: Detector) -> FeatureConfig {
+        FeatureConfig { detector, sift_contrast_threshold: 0.04, max_per_image: 4000, ..FeatureConfig::default() }
+    }
+
     /// Checks the values.
     pub fn validate(&self) -> Result<(), PipelineError> {
         check_range("features.orb_features", self.orb_features as f64, 1.0, 100_000.0)?;
@@ -68,7 +87,9 @@ impl FeatureConfig {
         check_range("features.orb_scale_factor", self.orb_scale_factor, 1.01, 2.0)?;
         check_range("features.sift_contrast_threshold", self.sift_contrast_threshold, 0.0, 1.0)?;
         check_range("features.sift_edge_threshold", self.sift_edge_threshold, 1.0, 100.0)?;
-        check_range("features.max_per_image", self.max_per_image as f64, 1.0, 100_000.0)
+        check_range("features.max_per_image", self.max_per_image as f64, 1.0, 100_000.0)?;
+        check_range("features.orb_sift_size_px", self.orb_sift_size_px as f64, 1.0, 200.0)?;
+        check_range("features.duplicate_px", self.duplicate_px as f64, 0.0, 50.0)
     }
 
     fn runs_orb(&self) -> bool {
@@ -122,6 +143,27 @@ impl FeatureSet {
 pub struct Features {
     orb: Option<(Ptr<ORB>, (i32, i32, i32, u64))>,
     sift: Option<(Ptr<SIFT>, (u64, u64))>,
+    sorted: Vec<(f32, f32)>,
+}
+
+/// Appends to `dst` the key points of `src` farther than `min_px` from every point of `dst`,
+/// re-sized to `size` and put at octave 0 (so SIFT describes them at its base scale).
+fn merge_into(dst: &mut Vector<KeyPoint>, src: &Vector<KeyPoint>, size: f32, min_px: f32, sorted: &mut Vec<(f32, f32)>) -> Result<(), PipelineError> {
+    sorted.clear();
+    sorted.extend(dst.iter().map(|k| (k.pt().x, k.pt().y)));
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let r2 = min_px * min_px;
+    for mut k in src.iter() {
+        let p = k.pt();
+        let start = sorted.partition_point(|q| q.0 < p.x - min_px);
+        let dup = sorted[start..].iter().take_while(|q| q.0 <= p.x + min_px).any(|q| (q.0 - p.x).powi(2) + (q.1 - p.y).powi(2) < r2);
+        if !dup {
+            k.set_size(size);
+            k.set_octave(0);
+            dst.push(k);
+        }
+    }
+    Ok(())
 }
 
 /// Moves every key point by `(dx, dy)` (crop offset → working image).
@@ -138,7 +180,13 @@ fn shift(kps: &mut Vector<KeyPoint>, dx: f32, dy: f32) -> Result<(), PipelineErr
 impl Features {
     /// Detects and describes key points of a grey image (an ROI is fine) into `out`;
     /// key points are moved by `offset` (the ROI's origin) into working-image pixels.
-    pub fn detect(&mut self, cfg: &FeatureConfig, grey: &Mat, offset: (i32, i32), out: &mut FeatureSet) -> Result<(), PipelineError> {
+    /// `mask` (same size as `grey`, 255 = detect) restricts where key points may lie.
+    pub fn detect(&mut self, cfg: &FeatureConfig, grey: &Mat, mask: Option<&Mat>, offset: (i32, i32), out: &mut FeatureSet) -> Result<(), PipelineError> {
+        let no_mask = Mat::default();
+        let mask: &Mat = match mask {
+            Some(m) if m.size()? == grey.size()? => m,
+            _ => &no_mask,
+        };
         out.clear();
         if !cfg.enabled || grey.rows() < 16 || grey.cols() < 16 {
             return Ok(());
@@ -152,7 +200,11 @@ impl Features {
                 self.orb = Some((orb, key));
             }
             if let Some((orb, _)) = self.orb.as_mut() {
-                orb.detect_and_compute(grey, &core::no_array(), &mut out.orb_kp, &mut out.orb_desc, false)?;
+                if cfg.sift_describes_all && cfg.runs_sift() {
+                    orb.detect(grey, &mut out.orb_kp, mask)?;
+                } else {
+                    orb.detect_and_compute(grey, mask, &mut out.orb_kp, &mut out.orb_desc, false)?;
+                }
             }
         }
         if cfg.runs_sift() {
@@ -161,7 +213,7 @@ impl Features {
                 self.sift = Some((SIFT::create(0, 3, cfg.sift_contrast_threshold, cfg.sift_edge_threshold, 1.6)?, key));
             }
             if let Some((sift, _)) = self.sift.as_mut() {
-                sift.detect(grey, &mut out.sift_kp, &core::no_array())?;
+                sift.detect(grey, &mut out.sift_kp, mask)?;
                 let room = (cap - out.orb_kp.len() as i32).max(0);
                 if out.sift_kp.len() as i32 > room {
                     KeyPointsFilter::retain_best(&mut out.sift_kp, room)?;
@@ -169,6 +221,10 @@ impl Features {
                     while out.sift_kp.len() as i32 > room {
                         out.sift_kp.remove(out.sift_kp.len() - 1)?;
                     }
+                }
+                if cfg.sift_describes_all {
+                    merge_into(&mut out.sift_kp, &out.orb_kp, cfg.orb_sift_size_px, cfg.duplicate_px, &mut self.sorted)?;
+                    out.orb_kp.clear();
                 }
                 if !out.sift_kp.is_empty() {
                     sift.compute(grey, &mut out.sift_kp, &mut out.sift_desc)?;
@@ -193,15 +249,25 @@ mod tests {
         let img = super::super::enhance::msr::tests::texture(200, 160);
         let mut f = Features::default();
         let mut set = FeatureSet::default();
-        let cfg = FeatureConfig { max_per_image: 60, ..Default::default() };
-        f.detect(&cfg, &img, (0, 0), &mut set).unwrap();
+        let cfg = FeatureConfig { max_per_image: 60, ..FeatureConfig::opencv(Detector::Hybrid) };
+        f.detect(&cfg, &img, None, (0, 0), &mut set).unwrap();
         assert!(set.orb_kp.len() > 0 && set.sift_kp.len() > 0, "orb {} sift {}", set.orb_kp.len(), set.sift_kp.len());
         assert!(set.len() <= 60, "cap exceeded: {}", set.len());
         assert_eq!(set.orb_desc.rows() as usize, set.orb_kp.len());
         assert_eq!(set.sift_desc.rows() as usize, set.sift_kp.len());
         let p0 = set.point(0).unwrap();
-        f.detect(&cfg, &img, (100, 7), &mut set).unwrap();
+        f.detect(&cfg, &img, None, (100, 7), &mut set).unwrap();
         let p1 = set.point(0).unwrap();
         assert!((p1.0 - p0.0 - 100.0).abs() < 1e-3 && (p1.1 - p0.1 - 7.0).abs() < 1e-3);
+        // One descriptor space: everything is SIFT-described; no ORB point (size 12) within 1.5 px
+        // of another point (SIFT's own multi-orientation duplicates are legitimate).
+        let one = FeatureConfig { sift_describes_all: true, max_per_image: 200, ..FeatureConfig::opencv(Detector::Hybrid) };
+        f.detect(&one, &img, None, (0, 0), &mut set).unwrap();
+        assert!(set.orb_kp.is_empty() && set.sift_kp.len() > 60);
+        assert_eq!(set.sift_desc.rows() as usize, set.sift_kp.len());
+        let pts: Vec<(f32, f32, bool)> = set.sift_kp.iter().map(|k| (k.pt().x, k.pt().y, k.size() == 12.0)).collect();
+        assert!(pts.iter().any(|p| p.2), "no ORB point kept");
+        let close = pts.iter().enumerate().flat_map(|(i, a)| pts[i + 1..].iter().map(move |b| ((a.0 - b.0).hypot(a.1 - b.1), a.2 != b.2))).filter(|&(d, mixed)| mixed && d < 1.4).count();
+        assert_eq!(close, 0, "ORB points duplicating SIFT points");
     }
 }

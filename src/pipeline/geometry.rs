@@ -20,6 +20,24 @@ pub trait Rectify {
     fn is_vertical(&self) -> bool;
 }
 
+impl Rectify for crate::stereo::rectify::Rectifier {
+    fn remap_pair(&self, left: &Mat, right: &Mat, out_left: &mut Mat, out_right: &mut Mat) -> Result<(), PipelineError> {
+        crate::stereo::rectify::Rectifier::remap_pair(self, left, right, out_left, out_right).map_err(|e| PipelineError::Rectify(e.to_string()))
+    }
+    fn left_to_input(&self, x: f64, y: f64) -> (f64, f64) {
+        crate::stereo::rectify::Rectifier::left_to_input(self, x, y)
+    }
+    fn right_to_input(&self, x: f64, y: f64) -> (f64, f64) {
+        crate::stereo::rectify::Rectifier::right_to_input(self, x, y)
+    }
+    fn disparity_range_px(&self, min_depth_m: f64, max_depth_m: f64) -> (f64, f64) {
+        crate::stereo::rectify::Rectifier::disparity_range_px(self, min_depth_m, max_depth_m)
+    }
+    fn is_vertical(&self) -> bool {
+        crate::stereo::rectify::Rectifier::is_vertical(self)
+    }
+}
+
 /// The relation between the two input images.
 #[derive(Clone, Copy)]
 pub enum Geometry<'a> {

@@ -25,13 +25,51 @@ pub struct MatchConfig {
     pub band_px: f64,
     /// With a single candidate in the band, accept it only below this Hamming distance (bits). Default 40.
     pub lone_max_hamming: f32,
-    /// With a single candidate in the band, accept it only below this SIFT L2 distance. Default 150.
+    /// With a single candidate in the band, accept it only below this SIFT L2 distance. Default 260
+    /// (unit-length SIFT descriptors scaled to 512: unrelated ones lie near 400).
     pub lone_max_l2: f32,
+    /// Second, propagated pass on rectified pairs: each left point's disparity is predicted as the
+    /// median of its `neighbours` nearest first-pass matches and only a narrow window around it
+    /// is searched. Default true.
+    pub propagate: bool,
+    /// Half-width of the propagated window (px, working image), plus `window_frac` of the
+    /// predicted disparity. Default 4.
+    pub window_px: f64,
+    /// Relative part of the propagated window (unitless). Default 0.03.
+    pub window_frac: f64,
+    /// In the propagated pass the ratio test compares against the best candidate at least this
+    /// far from the winner (px): near-duplicates of the same spot are not competitors. Default 3.
+    pub distinct_px: f32,
+    /// First-pass matches used to predict a disparity (count). Default 8.
+    pub neighbours: usize,
+    /// Lowe's ratio in the propagated pass, where the window already excludes most wrong
+    /// partners. Default 0.9.
+    pub window_ratio: f32,
+    /// In the propagated pass, a left key point without an accepted descriptor match gets a
+    /// correlation-only candidate at its predicted disparity, for the sub-pixel correlation of
+    /// the refinement stage to confirm or reject (its right point is then not a key point).
+    /// Default true.
+    pub fill: bool,
 }
 
 impl Default for MatchConfig {
     fn default() -> Self {
-        MatchConfig { enabled: true, ratio: 0.75, cross_check: false, guided: true, band_px: 2.0, lone_max_hamming: 40.0, lone_max_l2: 150.0 }
+        MatchConfig {
+            enabled: true,
+            ratio: 0.75,
+            cross_check: false,
+            guided: true,
+            band_px: 2.0,
+            lone_max_hamming: 40.0,
+            lone_max_l2: 260.0,
+            propagate: true,
+            window_px: 4.0,
+            window_frac: 0.03,
+            distinct_px: 3.0,
+            neighbours: 8,
+            window_ratio: 0.9,
+            fill: true,
+        }
     }
 }
 
@@ -39,19 +77,28 @@ impl MatchConfig {
     /// Checks the values.
     pub fn validate(&self) -> Result<(), PipelineError> {
         check_range("matching.ratio", self.ratio as f64, 0.05, 1.0)?;
-        check_range("matching.band_px", self.band_px, 0.0, 100.0)
+        check_range("matching.band_px", self.band_px, 0.0, 100.0)?;
+        check_range("matching.window_px", self.window_px, 0.0, 1000.0)?;
+        check_range("matching.window_frac", self.window_frac, 0.0, 1.0)?;
+        check_range("matching.distinct_px", self.distinct_px as f64, 0.0, 100.0)?;
+        check_range("matching.neighbours", self.neighbours as f64, 1.0, 100.0)
     }
 }
+
+/// Right index of a correlation-only candidate (no right key point; see [`MatchConfig::fill`]).
+pub const NO_KEYPOINT: u32 = u32::MAX;
 
 /// One tentative match in the joint (ORB, then SIFT) index spaces of the two sets.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tentative {
     /// Left key point index.
     pub left: u32,
-    /// Right key point index.
+    /// Right key point index, or [`NO_KEYPOINT`].
     pub right: u32,
-    /// Descriptor distance.
+    /// Descriptor distance (infinite for a correlation-only candidate).
     pub distance: f32,
+    /// Right position estimate (working px): the key point, or the predicted position.
+    pub hint: (f32, f32),
 }
 
 /// The epipolar band of a rectified pair, in working pixels.
@@ -120,6 +167,10 @@ pub struct Matcher {
     back: Vector<DMatch>,
     kept: Vec<DMatch>,
     order: Vec<(f32, u32)>,
+    cands: Vec<(f32, u32)>,
+    seeds: Vec<(f64, f64, f64)>,
+    near: Vec<(f64, f64)>,
+    window: Vec<Option<(f64, f64)>>,
 }
 
 impl Matcher {
@@ -147,27 +198,70 @@ impl Matcher {
                 bf.train_match(dr, dl, &mut self.back, &core::no_array())?;
                 cross_check_filter(&mut self.kept, &self.back);
             }
-            out.extend(self.kept.iter().map(|m| Tentative { left: m.query_idx as u32 + off_l, right: m.train_idx as u32 + off_r, distance: m.distance }));
+            for m in &self.kept {
+                let right = m.train_idx as u32 + off_r;
+                let hint = r.point(right as usize).unwrap_or((f32::NAN, f32::NAN));
+                out.push(Tentative { left: m.query_idx as u32 + off_l, right, distance: m.distance, hint });
+            }
         }
         out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
         Ok(())
     }
 
-    /// Ratio-test matching restricted to the epipolar band; one left point per right point
-    /// (the closer wins). Appends to `out`, sorted by distance.
+    /// Ratio-test matching restricted to the epipolar band, then (with `propagate`) a second pass
+    /// in a narrow disparity window predicted from the first; one left point per right point
+    /// (the closer wins). Writes `out`, sorted by distance.
     pub fn match_band(&mut self, cfg: &MatchConfig, band: &Band, l: &FeatureSet, r: &FeatureSet, out: &mut Vec<Tentative>) -> Result<(), PipelineError> {
         out.clear();
         if !cfg.enabled {
             return Ok(());
         }
-        let (lo, so) = (l.orb_kp.len(), r.orb_kp.len());
-        self.band_kind(cfg, band, &l.orb_kp, &l.orb_desc, &r.orb_kp, &r.orb_desc, true, 0, 0, out)?;
-        self.band_kind(cfg, band, &l.sift_kp, &l.sift_desc, &r.sift_kp, &r.sift_desc, false, lo as u32, so as u32, out)?;
+        self.window.clear();
+        self.band_pass(cfg, band, l, r, out)?;
+        if cfg.propagate && out.len() > cfg.neighbours {
+            self.predict(cfg, band, l, r, out);
+            out.clear();
+            self.band_pass(cfg, band, l, r, out)?;
+        }
         // Uniqueness: a right key point keeps only its best left partner.
         out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
         let mut taken = vec![false; r.len()];
-        out.retain(|m| !std::mem::replace(&mut taken[m.right as usize], true));
+        out.retain(|m| m.right == NO_KEYPOINT || !taken.get_mut(m.right as usize).map_or(false, |t| std::mem::replace(t, true)));
         Ok(())
+    }
+
+    fn band_pass(&mut self, cfg: &MatchConfig, band: &Band, l: &FeatureSet, r: &FeatureSet, out: &mut Vec<Tentative>) -> Result<(), PipelineError> {
+        let (lo, so) = (l.orb_kp.len(), r.orb_kp.len());
+        self.band_kind(cfg, band, &l.orb_kp, &l.orb_desc, &r.orb_kp, &r.orb_desc, true, 0, 0, out)?;
+        self.band_kind(cfg, band, &l.sift_kp, &l.sift_desc, &r.sift_kp, &r.sift_desc, false, lo as u32, so as u32, out)
+    }
+
+    /// Sets `self.window[i]` for every left point: the predicted disparity ± the window.
+    fn predict(&mut self, cfg: &MatchConfig, band: &Band, l: &FeatureSet, r: &FeatureSet, first: &[Tentative]) {
+        self.seeds.clear();
+        for m in first {
+            if let (Some(pl), Some(pr)) = (l.point(m.left as usize), r.point(m.right as usize)) {
+                let ((ul, vl), (ur, _)) = (band.uv(pl), band.uv(pr));
+                self.seeds.push((ul, vl, ul - ur));
+            }
+        }
+        let k = cfg.neighbours.min(self.seeds.len()).max(1);
+        self.window.clear();
+        for i in 0..l.len() {
+            let Some(p) = l.point(i) else {
+                self.window.push(None);
+                continue;
+            };
+            let (u, v) = band.uv(p);
+            self.near.clear();
+            self.near.extend(self.seeds.iter().map(|&(su, sv, d)| ((su - u).powi(2) + (sv - v).powi(2), d)));
+            self.near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+            let nb = &mut self.near[..k];
+            nb.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let d = nb[k / 2].1;
+            let w = cfg.window_px + cfg.window_frac * d.abs();
+            self.window.push(Some((d - w, d + w)));
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -180,35 +274,67 @@ impl Matcher {
         self.order.clear();
         self.order.extend(pr.iter().enumerate().map(|(i, &p)| (band.uv(p).1 as f32, i as u32)));
         self.order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let propagated = !self.window.is_empty();
         for (i, kp) in kl.iter().enumerate() {
             let pl = (kp.pt().x, kp.pt().y);
-            let vl = band.uv(pl).1 as f32;
+            let (ul, vl) = band.uv(pl);
+            let vl = vl as f32;
+            let window = if propagated {
+                match self.window.get(i + off_l as usize).copied().flatten() {
+                    Some(w) => Some(w),
+                    None => continue,
+                }
+            } else {
+                None
+            };
             let start = self.order.partition_point(|e| e.0 < vl - band.half_px as f32);
-            let (mut best, mut second, mut best_j) = (f32::INFINITY, f32::INFINITY, usize::MAX);
+            self.cands.clear();
             for &(v, j) in &self.order[start..] {
                 if v > vl + band.half_px as f32 {
                     break;
                 }
-                let j = j as usize;
-                if !band.admits(pl, pr[j]) {
+                let ju = j as usize;
+                if !band.admits(pl, pr[ju]) {
                     continue;
                 }
-                let d = if binary { hamming(dl.at_row::<u8>(i as i32)?, dr.at_row::<u8>(j as i32)?) } else { l2(dl.at_row::<f32>(i as i32)?, dr.at_row::<f32>(j as i32)?) };
-                if d < best {
-                    second = best;
-                    best = d;
-                    best_j = j;
-                } else if d < second {
-                    second = d;
+                if let Some((a, b)) = window {
+                    let d = ul - band.uv(pr[ju]).0;
+                    if d < a || d > b {
+                        continue;
+                    }
                 }
+                let d = if binary { hamming(dl.at_row::<u8>(i as i32)?, dr.at_row::<u8>(ju as i32)?) } else { l2(dl.at_row::<f32>(i as i32)?, dr.at_row::<f32>(ju as i32)?) };
+                self.cands.push((d, j));
             }
-            if best_j == usize::MAX {
+            let fill = |out: &mut Vec<Tentative>| {
+                if let (true, Some((a, b))) = (cfg.fill, window) {
+                    let u = ul - 0.5 * (a + b);
+                    let (vl64, u32_) = (vl as f64, u as f32);
+                    let hint = if band.vertical { (vl64 as f32, u32_) } else { (u32_, vl64 as f32) };
+                    out.push(Tentative { left: i as u32 + off_l, right: NO_KEYPOINT, distance: f32::INFINITY, hint });
+                }
+            };
+            let Some(&(best, best_j)) = self.cands.iter().min_by(|a, b| a.0.total_cmp(&b.0)) else {
+                fill(out);
                 continue;
-            }
+            };
+            let bp = pr[best_j as usize];
+            // The competitor: the best other candidate; in the propagated pass only one that is
+            // spatially distinct from the winner (a near-duplicate detection is the same spot).
+            let distinct = if propagated { cfg.distinct_px } else { 0.0 };
+            let second = self
+                .cands
+                .iter()
+                .filter(|&&(_, j)| j != best_j && { let q = pr[j as usize]; (q.0 - bp.0).hypot(q.1 - bp.1) > distinct })
+                .map(|c| c.0)
+                .fold(f32::INFINITY, f32::min);
             let lone_max = if binary { cfg.lone_max_hamming } else { cfg.lone_max_l2 };
-            let ok = if second.is_finite() { best < cfg.ratio * second } else { best <= lone_max };
+            let ratio = if propagated { cfg.window_ratio } else { cfg.ratio };
+            let ok = if second.is_finite() { best < ratio * second } else { best <= lone_max };
             if ok {
-                out.push(Tentative { left: i as u32 + off_l, right: best_j as u32 + off_r, distance: best });
+                out.push(Tentative { left: i as u32 + off_l, right: best_j + off_r, distance: best, hint: bp });
+            } else {
+                fill(out);
             }
         }
         Ok(())

@@ -2,15 +2,17 @@
 //!
 //! `orb`, `sift`: the detector on the raw image; `orb2`: enhance + crop + ORB; `paper`: the full
 //! chain of Nusantika et al. (colour enhancement, crop, ORB ∪ SIFT, multi-threshold MAGSAC
-//! homography); `icesight`: rectify, crop first and enhance only the crop, ORB ∪ SIFT, matching in
-//! the epipolar band, epipolar refinement (fundamental matrix on raw pairs).
-//! The baselines share the paper's refinement so that the comparison isolates the earlier stages.
+//! homography). The baselines share the paper's refinement so the comparison isolates the earlier
+//! stages. `icesight`: rectify, grey at s = 0.5, crop to the conductor (detection masked to its
+//! inside), CLAHE + wavelet on the crop only, SIFT, ratio-test matching in the epipolar band, a
+//! second pass in a disparity window propagated from the first, sub-pixel correlation along the
+//! epipolar line, neighbour-consistency of disparity; a fundamental matrix on raw pairs.
 
 use super::crop::{CropConfig, Cropper};
 use super::enhance::{EnhanceConfig, Enhancer};
 use super::features::{Detector, FeatureConfig, FeatureSet, Features};
 use super::geometry::Geometry;
-use super::matching::{Band, MatchConfig, Matcher, Tentative};
+use super::matching::{Band, MatchConfig, Matcher, Tentative, NO_KEYPOINT};
 use super::preprocess::{check_input, unscale, Channels, PreprocessConfig, Preprocessor};
 use super::refine::{Model, RefineConfig, Refiner};
 use super::{ms_since, Match, MatchResult, PipelineError};
@@ -89,50 +91,41 @@ impl Default for PipelineConfig {
 pub const STAGE_NAMES: [&str; 12] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine"];
 
 impl PipelineConfig {
-    /// The settings of a named method.
+    /// The settings of a named method. The stage structs' defaults are icesight's choices; the
+    /// other methods state theirs here.
     pub fn preset(method: Method) -> PipelineConfig {
+        let full = PreprocessConfig { scale: 1.0, ..PreprocessConfig::default() };
         let off = EnhanceConfig { enabled: false, ..EnhanceConfig::default() };
-        let homography = RefineConfig { model: Model::Homography, ..RefineConfig::default() };
-        let raw_matching = MatchConfig { guided: false, ..MatchConfig::default() };
+        let bbox_crop = CropConfig { mask_features: false, ..CropConfig::default() };
         let base = PipelineConfig {
-            preprocess: PreprocessConfig::default(),
-            enhance: off.clone(),
-            crop: CropConfig { enabled: false, ..CropConfig::default() },
-            features: FeatureConfig { detector: Detector::Orb, ..FeatureConfig::default() },
-            matching: raw_matching.clone(),
-            refine: homography.clone(),
+            preprocess: full.clone(),
+            enhance: off,
+            crop: CropConfig { enabled: false, ..bbox_crop.clone() },
+            features: FeatureConfig::opencv(Detector::Orb),
+            matching: MatchConfig { guided: false, ..MatchConfig::default() },
+            refine: RefineConfig { model: Model::Homography, ..RefineConfig::default() },
             crop_first: false,
         };
         match method {
             Method::Orb => base,
-            Method::Sift => PipelineConfig { features: FeatureConfig { detector: Detector::Sift, ..FeatureConfig::default() }, ..base },
-            Method::Orb2 => PipelineConfig { enhance: EnhanceConfig::default(), crop: CropConfig::default(), ..base },
+            Method::Sift => PipelineConfig { features: FeatureConfig::opencv(Detector::Sift), ..base },
+            Method::Orb2 => PipelineConfig { enhance: EnhanceConfig::paper(), crop: bbox_crop, ..base },
             Method::Paper => PipelineConfig {
-                preprocess: PreprocessConfig { grey: false, ..PreprocessConfig::default() },
+                preprocess: PreprocessConfig { grey: false, ..full },
+                enhance: EnhanceConfig::paper(),
+                crop: bbox_crop,
+                features: FeatureConfig::opencv(Detector::Hybrid),
+                ..base
+            },
+            Method::Icesight => PipelineConfig {
+                preprocess: PreprocessConfig::default(),
                 enhance: EnhanceConfig::default(),
                 crop: CropConfig::default(),
                 features: FeatureConfig::default(),
-                ..base
+                matching: MatchConfig::default(),
+                refine: RefineConfig::default(),
+                crop_first: true,
             },
-            Method::Icesight => {
-                let mut enhance = EnhanceConfig::default();
-                // On the conductor crop only the contrast stages pay for themselves; the smoothing
-                // filters erase the fine ice texture the descriptors need.
-                enhance.msr.enabled = false;
-                enhance.unsharp.enabled = false;
-                enhance.wavelet.enabled = false;
-                enhance.bilateral.enabled = false;
-                enhance.guided.enabled = false;
-                PipelineConfig {
-                    preprocess: PreprocessConfig::default(),
-                    enhance,
-                    crop: CropConfig::default(),
-                    features: FeatureConfig::default(),
-                    matching: MatchConfig::default(),
-                    refine: RefineConfig::default(),
-                    crop_first: true,
-                }
-            }
         }
     }
 
@@ -191,6 +184,7 @@ pub struct Pipeline {
     tentative: Vec<Tentative>,
     pl: Vec<(f32, f32)>,
     pr: Vec<(f32, f32)>,
+    weak: Vec<bool>,
     inliers: Vec<bool>,
 }
 
@@ -223,6 +217,7 @@ impl Pipeline {
             tentative: Vec::new(),
             pl: Vec::new(),
             pr: Vec::new(),
+            weak: Vec::new(),
             inliers: Vec::new(),
         })
     }
@@ -276,9 +271,12 @@ impl Pipeline {
             let ch = self.pre.apply(&cfg.preprocess, inputs[side], &mut self.work[side])?;
             out.timings.preprocess_ms += ms_since(t);
             let enhance = cfg.enhance.any();
+            let masked;
             let (crop, img): (Rect, &Mat) = if cfg.crop_first || !enhance {
                 let t = Instant::now();
-                let crop = self.cropper.find(&cfg.crop, &self.work[side], s)?.rect;
+                let c = self.cropper.find(&cfg.crop, &self.work[side], s)?;
+                masked = c.masked;
+                let crop = c.rect;
                 out.timings.crop_ms += ms_since(t);
                 if enhance {
                     let t = Instant::now();
@@ -295,7 +293,9 @@ impl Pipeline {
                 self.enh.apply(&cfg.enhance, &self.work[side], &mut self.enhanced[side], s, ch)?;
                 out.timings.enhance_ms += ms_since(t);
                 let t = Instant::now();
-                let crop = self.cropper.find(&cfg.crop, &self.enhanced[side], s)?.rect;
+                let c = self.cropper.find(&cfg.crop, &self.enhanced[side], s)?;
+                masked = c.masked;
+                let crop = c.rect;
                 out.timings.crop_ms += ms_since(t);
                 Mat::roi(&self.enhanced[side], crop)?.copy_to(&mut self.cropped[side])?;
                 (crop, &self.cropped[side])
@@ -314,7 +314,8 @@ impl Pipeline {
                 imgproc::cvt_color(img, &mut self.grey[side], code, 0)?;
                 &self.grey[side]
             };
-            self.feats.detect(&cfg.features, grey_img, (crop.x, crop.y), &mut self.sets[side])?;
+            let mask = masked.then(|| self.cropper.mask());
+            self.feats.detect(&cfg.features, grey_img, mask, (crop.x, crop.y), &mut self.sets[side])?;
             out.timings.features_ms += ms_since(t);
         }
         self.rect = rect;
@@ -334,11 +335,14 @@ impl Pipeline {
         let t = Instant::now();
         self.pl.clear();
         self.pr.clear();
+        self.weak.clear();
         for m in &self.tentative {
             self.pl.push(sl.point(m.left as usize).unwrap_or((f32::NAN, f32::NAN)));
-            self.pr.push(sr.point(m.right as usize).unwrap_or((f32::NAN, f32::NAN)));
+            self.pr.push(m.hint);
+            self.weak.push(m.right == NO_KEYPOINT);
         }
-        self.refiner.refine(&cfg.refine, band.as_ref(), s, &self.pl, &self.pr, &mut self.inliers)?;
+        let images = (self.work[0].channels() == 1).then_some((&self.work[0], &self.work[1]));
+        self.refiner.refine(&cfg.refine, band.as_ref(), s, images, &self.pl, &mut self.pr, &self.weak, &mut self.inliers)?;
         out.timings.refine_ms = ms_since(t);
 
         let to_input = |p: (f32, f32), left: bool| {
@@ -349,8 +353,16 @@ impl Pipeline {
         out.keypoints_left.extend((0..sl.len()).filter_map(|i| sl.point(i)).map(|p| to_input(p, true)));
         out.keypoints_right.extend((0..sr.len()).filter_map(|i| sr.point(i)).map(|p| to_input(p, false)));
         for (k, m) in self.tentative.iter().enumerate() {
-            let (Some(l), Some(r)) = (out.keypoints_left.get(m.left as usize), out.keypoints_right.get(m.right as usize)) else { continue };
-            out.matches.push(Match { left: *l, right: *r, left_index: m.left, right_index: m.right, distance: m.distance, inlier: self.inliers.get(k).copied().unwrap_or(false) });
+            let Some(l) = out.keypoints_left.get(m.left as usize).copied() else { continue };
+            // The refined right point when refinement moved it (sub-pixel), else the key point.
+            let r = match self.pr.get(k) {
+                Some(p) if p.0.is_finite() && p.1.is_finite() => to_input(*p, false),
+                _ => match out.keypoints_right.get(m.right as usize) {
+                    Some(r) => *r,
+                    None => [f64::NAN, f64::NAN],
+                },
+            };
+            out.matches.push(Match { left: l, right: r, left_index: m.left, right_index: m.right, distance: m.distance, inlier: self.inliers.get(k).copied().unwrap_or(false) });
         }
         out.timings.total_ms = ms_since(t0);
         Ok(())

@@ -110,7 +110,8 @@ pub struct Match {
     pub right: [f64; 2],
     /// Index into [`MatchResult::keypoints_left`].
     pub left_index: u32,
-    /// Index into [`MatchResult::keypoints_right`].
+    /// Index into [`MatchResult::keypoints_right`]; `u32::MAX` when the right point was found by
+    /// correlation along the epipolar line and is not a detected key point.
     pub right_index: u32,
     /// Descriptor distance (Hamming bits for ORB, L2 for SIFT).
     pub distance: f32,

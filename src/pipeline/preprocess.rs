@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 pub struct PreprocessConfig {
     /// Run the stage; when off the image passes through unchanged (scale 1). Default true.
     pub enabled: bool,
-    /// Resize factor `s` (1 = input size). Default 1.0; the paper resizes to a fixed width.
+    /// Resize factor `s` (1 = input size). Default 0.5 (icesight: halves the noise and quarters
+    /// the work; matches are still located to a fraction of a pixel); the paper's preset uses 1.
     pub scale: f64,
     /// Convert straight to grey (the key-point detectors need only grey). Default true;
     /// false keeps colour as RGB, as the paper does before its colour enhancement.
@@ -21,7 +22,7 @@ pub struct PreprocessConfig {
 
 impl Default for PreprocessConfig {
     fn default() -> Self {
-        PreprocessConfig { enabled: true, scale: 1.0, grey: true }
+        PreprocessConfig { enabled: true, scale: 0.5, grey: true }
     }
 }
 
@@ -123,10 +124,10 @@ mod tests {
         let mut p = Preprocessor::default();
         let mut dst = Mat::default();
         let cfg = PreprocessConfig { scale: 0.5, ..Default::default() };
+        let rgb_cfg = PreprocessConfig { grey: false, scale: 1.0, ..Default::default() };
         assert_eq!(p.apply(&cfg, &src, &mut dst).unwrap(), Channels::Grey);
         assert_eq!((dst.cols(), dst.rows(), dst.typ()), (30, 20, CV_8UC1));
-        let rgb = PreprocessConfig { grey: false, ..Default::default() };
-        assert_eq!(p.apply(&rgb, &src, &mut dst).unwrap(), Channels::Rgb);
+        assert_eq!(p.apply(&rgb_cfg, &src, &mut dst).unwrap(), Channels::Rgb);
         assert_eq!(*dst.at_2d::<opencv::core::Vec3b>(0, 0).unwrap(), opencv::core::Vec3b::from([30, 20, 10]));
         assert!((unscale(unscale_inv(17.3, 0.5), 0.5) - 17.3).abs() < 1e-12);
     }

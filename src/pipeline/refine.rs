@@ -72,6 +72,24 @@ pub struct RefineConfig {
     pub consistency_frac: f64,
     /// Neighbours for the consistency check (count). Default 8.
     pub neighbours: usize,
+    /// Rectified pairs: refine each right point along the epipolar line by normalised
+    /// cross-correlation of a patch around the left point, to a sub-pixel parabola peak, and put
+    /// it on the left point's row. Default true.
+    pub subpixel: bool,
+    /// Half-size of the correlation patch (px, working image). Default 7 (a 15×15 patch).
+    pub patch_half_px: i32,
+    /// Search ± this many px around the descriptor match (working image). Default 3.
+    pub search_px: i32,
+    /// Drop a match whose correlation peak is below this (−1..1). Default 0.5.
+    pub min_ncc: f64,
+    /// Search ± this many px for a correlation-only candidate (covers the propagated window). Default 8.
+    pub fill_search_px: i32,
+    /// A correlation-only candidate must reach this correlation peak. Default 0.8.
+    pub fill_min_ncc: f64,
+    /// Smallest curvature `2·s(0) − s(−1) − s(+1)` of the correlation peak (NCC per px²): a flat
+    /// peak (texture running along the epipolar line) cannot locate the match. Default 0.005
+    /// (on the lab suite: 0.01 trades 4 points of recall for 1 of precision).
+    pub min_peak_curvature: f64,
 }
 
 impl Default for RefineConfig {
@@ -90,6 +108,13 @@ impl Default for RefineConfig {
             consistency_px: 3.0,
             consistency_frac: 0.05,
             neighbours: 8,
+            subpixel: true,
+            patch_half_px: 7,
+            search_px: 3,
+            min_ncc: 0.5,
+            fill_search_px: 8,
+            fill_min_ncc: 0.8,
+            min_peak_curvature: 0.005,
         }
     }
 }
@@ -111,7 +136,13 @@ impl RefineConfig {
         check_range("refine.max_depth_m", self.max_depth_m, self.min_depth_m, 1e6)?;
         check_range("refine.consistency_px", self.consistency_px, 0.0, 1000.0)?;
         check_range("refine.consistency_frac", self.consistency_frac, 0.0, 10.0)?;
-        check_range("refine.neighbours", self.neighbours as f64, 1.0, 100.0)
+        check_range("refine.neighbours", self.neighbours as f64, 1.0, 100.0)?;
+        check_range("refine.patch_half_px", self.patch_half_px as f64, 1.0, 32.0)?;
+        check_range("refine.search_px", self.search_px as f64, 1.0, 64.0)?;
+        check_range("refine.min_ncc", self.min_ncc, -1.0, 1.0)?;
+        check_range("refine.fill_search_px", self.fill_search_px as f64, 1.0, 64.0)?;
+        check_range("refine.fill_min_ncc", self.fill_min_ncc, -1.0, 1.0)?;
+        check_range("refine.min_peak_curvature", self.min_peak_curvature, 0.0, 4.0)
     }
 }
 
@@ -137,8 +168,11 @@ fn robust_flag(r: Robust, fundamental: bool) -> i32 {
 
 impl Refiner {
     /// Sets `inliers[i]` for every tentative match `(left[i], right[i])` (working pixels).
-    /// `band` is the epipolar band when the pair is rectified; `scale` is `s`.
-    pub fn refine(&mut self, cfg: &RefineConfig, band: Option<&Band>, scale: f64, left: &[(f32, f32)], right: &[(f32, f32)], inliers: &mut Vec<bool>) -> Result<(), PipelineError> {
+    /// `band` is the epipolar band when the pair is rectified; `scale` is `s`; `images` are the
+    /// grey working images for the sub-pixel step, which may move `right[i]`; `weak[i]` marks
+    /// correlation-only candidates (wider search, stricter peak; must be confirmed by correlation).
+    #[allow(clippy::too_many_arguments)]
+    pub fn refine(&mut self, cfg: &RefineConfig, band: Option<&Band>, scale: f64, images: Option<(&Mat, &Mat)>, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool], inliers: &mut Vec<bool>) -> Result<(), PipelineError> {
         let n = left.len().min(right.len());
         inliers.clear();
         inliers.resize(n, !cfg.enabled);
@@ -153,8 +187,21 @@ impl Refiner {
         match (model, band) {
             (Model::Epipolar, Some(b)) => {
                 let b = Band { half_px: cfg.row_tol_px * scale, ..*b };
+                let mut confirmed = false;
+                if let (true, Some((li, ri))) = (cfg.subpixel, images) {
+                    if li.typ() == opencv::core::CV_8UC1 && ri.typ() == opencv::core::CV_8UC1 {
+                        subpixel(cfg, &b, li, ri, left, right, weak)?;
+                        confirmed = true;
+                    }
+                }
+                if !confirmed {
+                    // Without correlation a correlation-only candidate has nothing to stand on.
+                    for (r, _) in right.iter_mut().zip(weak).filter(|(_, &w)| w) {
+                        *r = (f32::NAN, f32::NAN);
+                    }
+                }
                 for i in 0..n {
-                    inliers[i] = b.admits(left[i], right[i]);
+                    inliers[i] = right[i].0.is_finite() && b.admits(left[i], right[i]);
                 }
                 if cfg.consistency_px > 0.0 {
                     self.consistency(cfg, &b, scale, left, right, inliers);
@@ -275,6 +322,78 @@ impl Refiner {
     }
 }
 
+/// Zero-mean normalised cross-correlation of two `(2h+1)²` patches centred at integer pixels;
+/// `None` when a patch leaves the image or is flat.
+fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by): (i64, i64), h: i64) -> Option<f64> {
+    let inside = |x: i64, y: i64| x - h >= 0 && y - h >= 0 && x + h < w as i64 && y + h < hgt as i64;
+    if !inside(ax, ay) || !inside(bx, by) {
+        return None;
+    }
+    let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for dy in -h..=h {
+        let ra = ((ay + dy) as usize) * w;
+        let rb = ((by + dy) as usize) * w;
+        for dx in -h..=h {
+            let va = a[ra + (ax + dx) as usize] as f64;
+            let vb = b[rb + (bx + dx) as usize] as f64;
+            sa += va;
+            sb += vb;
+            saa += va * va;
+            sbb += vb * vb;
+            sab += va * vb;
+        }
+    }
+    let n = ((2 * h + 1) * (2 * h + 1)) as f64;
+    let cov = sab - sa * sb / n;
+    let den = ((saa - sa * sa / n) * (sbb - sb * sb / n)).sqrt();
+    (den > 1e-6).then(|| cov / den)
+}
+
+/// Moves each right point to the correlation peak along the epipolar line through its left
+/// point (sub-pixel by a parabola through the peak and its neighbours); NaN when the peak is
+/// below `min_ncc` or at the search border.
+fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool]) -> Result<(), PipelineError> {
+    let (w, h) = (li.cols() as usize, li.rows() as usize);
+    if ri.cols() as usize != w || ri.rows() as usize != h || !li.is_continuous() || !ri.is_continuous() {
+        return Ok(());
+    }
+    let (a, b) = (li.data_typed::<u8>()?, ri.data_typed::<u8>()?);
+    let ph = cfg.patch_half_px as i64;
+    let mut scores = Vec::with_capacity((2 * cfg.fill_search_px.max(cfg.search_px) + 1) as usize);
+    for (i, (l, rp)) in left.iter().zip(right.iter_mut()).enumerate() {
+        let is_weak = weak.get(i).copied().unwrap_or(false);
+        let (r, min_ncc) = if is_weak { (cfg.fill_search_px as i64, cfg.fill_min_ncc) } else { (cfg.search_px as i64, cfg.min_ncc) };
+        if !rp.0.is_finite() || !rp.1.is_finite() {
+            continue;
+        }
+        let (lx, ly) = (l.0.round() as i64, l.1.round() as i64);
+        let (ul, _) = band.uv(*l);
+        let d0 = (ul - band.uv(*rp).0).round() as i64;
+        scores.clear();
+        for k in -r..=r {
+            let d = d0 + k;
+            let c = if band.vertical { (lx, ly - d) } else { (lx - d, ly) };
+            scores.push(ncc(a, b, w, h, (lx, ly), c, ph).unwrap_or(f64::NEG_INFINITY));
+        }
+        let (best_k, best) = scores.iter().enumerate().fold((0, f64::NEG_INFINITY), |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc });
+        if best < min_ncc || best_k == 0 || best_k == scores.len() - 1 {
+            *rp = (f32::NAN, f32::NAN);
+            continue;
+        }
+        let (s0, s1, s2) = (scores[best_k - 1], best, scores[best_k + 1]);
+        let den = s0 - 2.0 * s1 + s2;
+        if -den < cfg.min_peak_curvature {
+            *rp = (f32::NAN, f32::NAN);
+            continue;
+        }
+        let frac = if den.abs() > 1e-12 { (0.5 * (s0 - s2) / den).clamp(-0.5, 0.5) } else { 0.0 };
+        // Disparity of the integer left pixel, applied at the key point's exact position.
+        let d = (d0 + best_k as i64 - r) as f64 + frac;
+        *rp = if band.vertical { (l.0, (l.1 as f64 - d) as f32) } else { ((l.0 as f64 - d) as f32, l.1) };
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -300,7 +419,7 @@ mod tests {
         let mut inl = Vec::new();
         for robust in [Robust::Magsac, Robust::Ransac, Robust::Lmeds] {
             let cfg = RefineConfig { model: Model::Homography, robust, ..Default::default() };
-            Refiner::default().refine(&cfg, None, 1.0, &l, &r, &mut inl).unwrap();
+            Refiner::default().refine(&cfg, None, 1.0, None, &l, &mut r.clone(), &[], &mut inl).unwrap();
             assert!(inl[..60].iter().filter(|&&v| v).count() >= 57, "{robust:?} lost inliers");
             assert!(inl[60..].iter().filter(|&&v| v).count() <= 1, "{robust:?} kept outliers");
         }
@@ -322,16 +441,42 @@ mod tests {
         l.push((170.0, 200.0));
         r.push((170.0 - 50.0, 200.0)); // in range but inconsistent with its neighbours
         let mut inl = Vec::new();
-        Refiner::default().refine(&RefineConfig::default(), Some(&band), 1.0, &l, &r, &mut inl).unwrap();
+        Refiner::default().refine(&RefineConfig::default(), Some(&band), 1.0, None, &l, &mut r, &[], &mut inl).unwrap();
         assert!(inl[..40].iter().all(|&v| v));
         assert_eq!(&inl[40..], &[false, false, false]);
+    }
+
+    #[test]
+    fn subpixel_recovers_a_fractional_shift() {
+        // Right = left shifted by 7.4 px (linear interpolation of a smooth texture).
+        let img = crate::pipeline::enhance::msr::tests::texture(200, 80);
+        let mut blur = Mat::default();
+        opencv::imgproc::gaussian_blur(&img, &mut blur, opencv::core::Size::new(0, 0), 2.0, 2.0, opencv::core::BORDER_REFLECT).unwrap();
+        let m = Mat::from_slice_2d(&[[1.0f64, 0.0, -7.4], [0.0, 1.0, 0.0]]).unwrap();
+        let mut right = Mat::default();
+        opencv::imgproc::warp_affine(&blur, &mut right, &m, blur.size().unwrap(), opencv::imgproc::INTER_LINEAR, opencv::core::BORDER_REFLECT, opencv::core::Scalar::all(0.0)).unwrap();
+        let band = Band { half_px: 2.0, min_disp: 0.0, max_disp: 50.0, vertical: false };
+        // A grid of left points; descriptor matches start 0.6 px off and one row off.
+        let l: Vec<(f32, f32)> = (0..10).flat_map(|i| (0..3).map(move |j| (30.0 + 14.0 * i as f32 + 0.3, 20.0 + 13.0 * j as f32 + 0.2))).collect();
+        let r0: Vec<(f32, f32)> = l.iter().map(|p| (p.0 - 7.4 + 0.6, p.1 + 1.0)).collect();
+        for half in [5, 7] {
+            let mut r = r0.clone();
+            let cfg = RefineConfig { patch_half_px: half, min_peak_curvature: 0.0, ..RefineConfig::default() };
+            subpixel(&cfg, &band, &blur, &right, &l, &mut r, &[]).unwrap();
+            let err: Vec<f32> = l.iter().zip(&r).map(|(a, b)| (a.0 - b.0 - 7.4).abs()).collect();
+            let mean = err.iter().sum::<f32>() / err.len() as f32;
+            let max = err.iter().cloned().fold(0.0, f32::max);
+            // Parabola interpolation of NCC is biased towards whole pixels by up to ~0.3 px.
+            assert!(mean < 0.35 && max < 0.75, "patch {half}: mean {mean} max {max} px");
+            assert!(l.iter().zip(&r).all(|(a, b)| a.1 == b.1), "the right point must move onto the left row");
+        }
     }
 
     #[test]
     fn fundamental_needs_eight_points() {
         let (l, r) = planar();
         let mut inl = Vec::new();
-        Refiner::default().refine(&RefineConfig::default(), None, 1.0, &l[..5], &r[..5], &mut inl).unwrap();
+        Refiner::default().refine(&RefineConfig::default(), None, 1.0, None, &l[..5], &mut r[..5].to_vec(), &[], &mut inl).unwrap();
         assert_eq!(inl, vec![false; 5]);
     }
 }

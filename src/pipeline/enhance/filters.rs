@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BilateralConfig {
-    /// Run the bilateral filter. Default true.
+    /// Run the bilateral filter. Default false (icesight: it erases the fine ice texture); the
+    /// paper's preset turns it on.
     pub enabled: bool,
     /// Neighbourhood diameter at full resolution (px), scaled by `s`, at least 3. Default 5.
     pub diameter_px: f64,
@@ -22,7 +23,7 @@ pub struct BilateralConfig {
 
 impl Default for BilateralConfig {
     fn default() -> Self {
-        BilateralConfig { enabled: true, diameter_px: 5.0, sigma_color: 20.0, sigma_space_px: 3.0 }
+        BilateralConfig { enabled: false, diameter_px: 5.0, sigma_color: 20.0, sigma_space_px: 3.0 }
     }
 }
 
@@ -46,7 +47,7 @@ impl BilateralConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GuidedConfig {
-    /// Run the guided filter. Default true.
+    /// Run the guided filter. Default false (icesight); the paper's preset turns it on.
     pub enabled: bool,
     /// Window radius at full resolution (px), scaled by `s`, at least 1. Default 4.
     pub radius_px: f64,
@@ -56,7 +57,7 @@ pub struct GuidedConfig {
 
 impl Default for GuidedConfig {
     fn default() -> Self {
-        GuidedConfig { enabled: true, radius_px: 4.0, eps: 100.0 }
+        GuidedConfig { enabled: false, radius_px: 4.0, eps: 100.0 }
     }
 }
 

@@ -54,6 +54,18 @@ impl Default for EnhanceConfig {
 }
 
 impl EnhanceConfig {
+    /// Every filter on: the paper's chain.
+    pub fn paper() -> EnhanceConfig {
+        let mut e = EnhanceConfig::default();
+        e.msr.enabled = true;
+        e.clahe.enabled = true;
+        e.unsharp.enabled = true;
+        e.wavelet.enabled = true;
+        e.bilateral.enabled = true;
+        e.guided.enabled = true;
+        e
+    }
+
     /// Checks every enabled filter's values.
     pub fn validate(&self) -> Result<(), PipelineError> {
         self.msr.validate()?;
@@ -124,8 +136,12 @@ mod tests {
         let img = msr::tests::texture(96, 64);
         let mut e = Enhancer::default();
         let mut out = Mat::default();
-        e.apply(&EnhanceConfig::default(), &img, &mut out, 0.5, Channels::Grey).unwrap();
+        e.apply(&EnhanceConfig::paper(), &img, &mut out, 0.5, Channels::Grey).unwrap();
         assert_eq!((out.rows(), out.cols(), out.typ()), (img.rows(), img.cols(), img.typ()));
+        let mut rgb = Mat::default();
+        opencv::imgproc::cvt_color(&img, &mut rgb, opencv::imgproc::COLOR_GRAY2RGB, 0).unwrap();
+        e.apply(&EnhanceConfig::paper(), &rgb, &mut out, 0.5, Channels::Rgb).unwrap();
+        assert_eq!((out.rows(), out.cols(), out.typ()), (rgb.rows(), rgb.cols(), rgb.typ()));
         let off = EnhanceConfig { enabled: false, ..Default::default() };
         e.apply(&off, &img, &mut out, 0.5, Channels::Grey).unwrap();
         assert_eq!(out.data_typed::<u8>().unwrap(), img.data_typed::<u8>().unwrap());

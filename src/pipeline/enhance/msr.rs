@@ -15,7 +15,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MsrConfig {
-    /// Run MSR. Default true.
+    /// Run MSR. Default false (icesight: on the conductor crop it adds nothing CLAHE does not);
+    /// the paper's preset turns it on.
     pub enabled: bool,
     /// Surround Gaussian σ at full input resolution (px), multiplied by the preprocess scale `s`.
     /// Default [15, 80, 250] (Jobson et al. 1997, the paper's choice).
@@ -29,7 +30,7 @@ pub struct MsrConfig {
 
 impl Default for MsrConfig {
     fn default() -> Self {
-        MsrConfig { enabled: true, sigmas_px: vec![15.0, 80.0, 250.0], stretch_sd: 3.0, min_small_sigma: 4.0 }
+        MsrConfig { enabled: false, sigmas_px: vec![15.0, 80.0, 250.0], stretch_sd: 3.0, min_small_sigma: 4.0 }
     }
 }
 
@@ -101,8 +102,9 @@ impl Msr {
         for &sigma in &cfg.sigmas_px {
             let s = (sigma * scale).max(0.3);
             fast_gaussian(&self.f, &mut self.blur, s, cfg.min_small_sigma, &mut self.small, &mut self.small2)?;
-            let fi = self.f.data_typed::<f32>()?;
-            let bi = self.blur.data_typed::<f32>()?;
+            // One channel views: the products run over every sample of every channel.
+            let (fv, bv) = (self.f.reshape_def(1)?, self.blur.reshape_def(1)?);
+            let (fi, bi) = (fv.data_typed::<f32>()?, bv.data_typed::<f32>()?);
             // Equal weights 1/k: Σ (1/k) log(I/Gᵢ) = (1/k) log Π (I/Gᵢ): one log per pixel.
             for ((r, &a), &b) in self.ratio.iter_mut().zip(fi).zip(bi) {
                 *r *= a / b.max(1e-3);
@@ -122,7 +124,7 @@ impl Msr {
         let lo = mean - cfg.stretch_sd * sd;
         let alpha = 255.0 / (2.0 * cfg.stretch_sd * sd);
         // Write the stretched result through the f32 buffer, then saturate to 8 bits.
-        self.f.data_typed_mut::<f32>()?.copy_from_slice(&self.ratio);
+        self.f.reshape_def_mut(1)?.data_typed_mut::<f32>()?.copy_from_slice(&self.ratio);
         self.f.convert_to(dst, core::CV_8U, alpha, -lo * alpha)?;
         Ok(())
     }
@@ -163,12 +165,22 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn colour_input_works() {
+        let g = texture(64, 48);
+        let mut rgb = Mat::default();
+        imgproc::cvt_color(&g, &mut rgb, imgproc::COLOR_GRAY2RGB, 0).unwrap();
+        let mut out = Mat::default();
+        Msr::default().apply(&MsrConfig::default(), &rgb, &mut out, 0.5).unwrap();
+        assert_eq!((out.channels(), out.rows(), out.cols()), (3, 48, 64));
+    }
+
+    #[test]
     fn output_range_and_gain_invariance() {
         let img = texture(320, 240);
         let mut dark = Mat::default();
         img.convert_to(&mut dark, CV_8UC1, 0.4, 0.0).unwrap();
         let mut msr = Msr::default();
-        let cfg = MsrConfig::default();
+        let cfg = MsrConfig { enabled: true, ..MsrConfig::default() };
         let (mut a, mut b) = (Mat::default(), Mat::default());
         msr.apply(&cfg, &img, &mut a, 0.5).unwrap();
         msr.apply(&cfg, &dark, &mut b, 0.5).unwrap();

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct UnsharpConfig {
-    /// Run unsharp masking. Default true.
+    /// Run unsharp masking. Default false (icesight); the paper's preset turns it on.
     pub enabled: bool,
     /// Blur σ at full input resolution (px), multiplied by `s`. Default 2.0.
     pub sigma_px: f64,
@@ -19,7 +19,7 @@ pub struct UnsharpConfig {
 
 impl Default for UnsharpConfig {
     fn default() -> Self {
-        UnsharpConfig { enabled: true, sigma_px: 2.0, amount: 1.0 }
+        UnsharpConfig { enabled: false, sigma_px: 2.0, amount: 1.0 }
     }
 }
 

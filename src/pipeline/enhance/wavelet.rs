@@ -114,7 +114,7 @@ impl Wavelet {
         let cn = self.padded.channels() as usize;
         let (w, h) = (w as usize, h as usize);
         self.buf.clear();
-        self.buf.extend(self.padded.data_typed::<u8>()?.iter().map(|&v| v as f32));
+        self.buf.extend(self.padded.data_bytes()?.iter().map(|&v| v as f32));
         Self::forward(&mut self.buf, w, h, cn, levels, &mut self.line);
         let t = if cfg.threshold > 0.0 { cfg.threshold as f32 } else { cfg.threshold_k as f32 * self.noise_sigma(w, h, cn) };
         if t > 0.0 {
@@ -133,7 +133,7 @@ impl Wavelet {
         }
         Self::inverse(&mut self.buf, w, h, cn, levels, &mut self.line);
         {
-            let out = self.padded.data_typed_mut::<u8>()?;
+            let out = self.padded.data_bytes_mut()?;
             for (o, &v) in out.iter_mut().zip(&self.buf) {
                 *o = v.round().clamp(0.0, 255.0) as u8;
             }
