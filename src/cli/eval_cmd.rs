@@ -1,0 +1,78 @@
+//! `icesight eval`: precision, recall, F1 and time of the methods on scene folders with
+//! `truth.json`; a per-pair table, the paper's Table 1 summary, `--json`, and `--plots`.
+
+use super::match_cmd::{load_pipeline_config, parse_stage};
+use super::CliError;
+use crate::eval::{evaluate_dirs, EvalOptions};
+use crate::pipeline::Method;
+use std::path::PathBuf;
+
+/// A method, or all of them.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MethodSet(pub Vec<Method>);
+
+/// Parses `orb|sift|orb2|paper|icesight|all`, or a comma-separated list.
+pub fn parse_method_set(s: &str) -> Result<MethodSet, String> {
+    if s == "all" {
+        return Ok(MethodSet(Method::ALL.to_vec()));
+    }
+    let mut v = Vec::new();
+    for name in s.split(',') {
+        let m = Method::ALL.into_iter().find(|m| m.name() == name.trim()).ok_or_else(|| format!("unknown method {name:?} (orb, sift, orb2, paper, icesight or all)"))?;
+        if !v.contains(&m) {
+            v.push(m);
+        }
+    }
+    Ok(MethodSet(v))
+}
+
+/// Arguments of `icesight eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// Scene folders, each with left.png, right.png, truth.json and (for rectification) calib.yml.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Method, a comma-separated list, or `all` (the paper's Table 1 over every method).
+    #[arg(long, default_value = "icesight", value_parser = parse_method_set)]
+    pub method: MethodSet,
+    /// Folder for PNG figures: precision/recall/f1/time per pair and per method, and annotated
+    /// key point / inlier images for every pair and method.
+    #[arg(long, value_name = "OUT")]
+    pub plots: Option<PathBuf>,
+    /// Pipeline settings for the `icesight` method (TOML, a board file's `[pipeline]` section).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Switch a stage on or off for every method, e.g. `--stage msr=off` (repeatable).
+    #[arg(long = "stage", value_name = "NAME=on|off")]
+    pub stages: Vec<String>,
+    /// Print the whole report as JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `icesight eval`. Pairs that fail are reported and skipped; the command fails only when
+/// every pair failed.
+pub fn run(args: &EvalArgs) -> Result<(), CliError> {
+    let stages = args.stages.iter().map(|s| parse_stage(s)).collect::<Result<Vec<_>, _>>()?;
+    let icesight_config = args.config.as_deref().map(load_pipeline_config).transpose()?;
+    let opts = EvalOptions { methods: args.method.0.clone(), stages, plots: args.plots.clone(), icesight_config };
+    let report = evaluate_dirs(&args.dirs, &opts).map_err(|e| CliError::Input(e.to_string()))?;
+    if args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| CliError::Internal(e.to_string()))?;
+        println!("{text}");
+    } else {
+        println!("{}", report.pair_table());
+        println!("{}", report.summary_table());
+        if let Some(p) = &args.plots {
+            println!("figures written to {}", p.display());
+        }
+    }
+    let failures: Vec<_> = report.failures().collect();
+    for (pair, method, e) in &failures {
+        eprintln!("icesight eval: {pair} ({method}): {e}");
+    }
+    if !report.pairs.is_empty() && failures.len() == report.pairs.len() {
+        return Err(CliError::Input(format!("all {} pair runs failed", failures.len())));
+    }
+    Ok(())
+}
