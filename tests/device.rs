@@ -140,10 +140,11 @@ fn loop_serves_the_measured_diameter_within_one_millimetre_of_truth() {
         }
     });
     assert_eq!(count, 2.0, "measure_now coil");
+    let summary = device.shutdown().expect("clean shutdown");
+    // After the loop stopped (the picture is written just after the registers are published).
     let png = dir.join("diagnostics").join(icesight::device::annotate::LATEST_PNG);
     assert!(std::fs::metadata(&png).map(|m| m.len() > 1000).unwrap_or(false), "annotated PNG at {}", png.display());
     assert_eq!(std::fs::read_dir(dir.join("diagnostics")).expect("dir").count(), 1, "one file, overwritten");
-    let summary = device.shutdown().expect("clean shutdown");
     assert_eq!(summary.measurements, 2);
     assert!(dir.join("settings.bin").is_file(), "settings saved at shutdown");
 }
@@ -244,17 +245,31 @@ fn steady_state_allocations_per_measurement() {
     assert!(counts[1] <= 8, "annotation: a few C strings per image, got {}", counts[1]);
 }
 
-#[test]
-fn soak_two_thousand_measurements_grow_resident_memory_less_than_one_megabyte() {
+fn soak(measurements: &str) {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_icesight"))
-        .args(["soak", "--measurements", "2000", "--max-growth-kb", "1024"])
+        .args(["soak", "--measurements", measurements, "--max-growth-kb", "1024"])
         .env("RUST_LOG", "warn")
         .output()
         .expect("runs icesight soak");
     let text = String::from_utf8_lossy(&out.stdout);
     eprintln!("{text}{}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "soak failed");
+    assert!(out.status.success(), "soak failed (growth over 1 MB, or no valid measurement)");
     assert!(text.contains("growth"), "figures printed");
+}
+
+/// The CI-sized soak: 500 measurements (about 30 s), resident memory growth under 1 MB between
+/// measurement 100 and the last.
+#[test]
+fn soak_resident_memory_grows_less_than_one_megabyte() {
+    soak("500");
+}
+
+/// The full soak of issue 6 (2000 measurements, 1–3 min): `bash tools/soak.sh`, or
+/// `cargo test --release --test tests soak_two_thousand -- --ignored`.
+#[test]
+#[ignore = "minutes long: run by tools/soak.sh"]
+fn soak_two_thousand_measurements() {
+    soak("2000");
 }
 
 #[test]
