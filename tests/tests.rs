@@ -5,12 +5,15 @@ mod alarm;
 mod board;
 mod calib;
 mod calibrate;
+mod capture;
 mod cli;
 mod cross;
+mod device;
+mod eval;
+mod fuzz_regressions;
 mod measure;
 mod modbus;
+mod pipeline;
+mod props;
 mod readme;
 mod synth;
-
-mod capture;
-mod device;

@@ -2,6 +2,8 @@
 
 pub mod calibrate;
 pub mod check;
+pub mod eval_cmd;
+pub mod match_cmd;
 pub mod measure;
 pub mod registers;
 pub mod run;
@@ -49,6 +51,10 @@ pub struct Cli {
 pub enum Command {
     /// Render a calibrated stereo scene of an iced conductor with exact ground truth.
     Synth(synth::SynthArgs),
+    /// Run the key-point pipeline alone on one pair and print its matches.
+    Match(match_cmd::MatchArgs),
+    /// Evaluate the pipeline against ground truth on scene folders.
+    Eval(eval_cmd::EvalArgs),
     /// Calibrate a stereo rig from chessboard pairs.
     Calibrate(calibrate::CalibrateArgs),
     /// Measure the iced conductor on one stereo pair.
@@ -76,5 +82,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Soak(a) => soak::run(&a),
         Command::Measure(a) => measure::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
+        Command::Match(a) => match_cmd::run(&a),
+        Command::Eval(a) => eval_cmd::run(&a),
     }
 }
