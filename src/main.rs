@@ -3,6 +3,14 @@
 use clap::Parser;
 
 fn main() {
+    // Like any Unix filter, end quietly when the reader of stdout goes away
+    // (`icesight measure --json | head`) instead of panicking on the write.
+    #[cfg(unix)]
+    // SAFETY: called first thing, before any thread exists; restoring the default disposition of
+    // SIGPIPE touches no Rust state.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = icesight::cli::Cli::parse();
     let subscriber = tracing_subscriber::fmt().with_env_filter(
         tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
