@@ -120,18 +120,12 @@ pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> 
     // silhouettes are steps at most stations — of either sign, since a shaded limb can be darker
     // or brighter than a textured background. Of the pairs that pass, the widest wins: any other
     // passing pair (a shading boundary and one silhouette, duplicates of an edge) lies within it.
+    let bands: Vec<Band> = pairs(&cand, max_gap).collect();
     let mut valid: Vec<(f64, f64, Band)> = Vec::new();
-    for (i, a) in cand.iter().enumerate() {
-        for b in cand.iter().skip(i + 1) {
-            let (b_theta, b_rho) = align(a, b);
-            let gap = (b_rho - a.rho).abs();
-            if (b_theta - a.theta).abs() < 1.5_f64.to_radians() && gap > 3.0 && gap < max_gap {
-                let band = Band::from_edges(*a, Line { theta: b_theta, rho: b_rho });
-                let (consistency, steps) = support(&img, &band);
-                if consistency >= 0.6 && steps >= 0.5 {
-                    valid.push((gap, steps, band));
-                }
-            }
+    for band in &bands {
+        let (consistency, steps) = support(&img, band);
+        if consistency >= 0.6 && steps >= 0.5 {
+            valid.push((2.0 * band.half_width_px, steps, *band));
         }
     }
     // Hough's lines come in near-duplicates a pixel or two apart: among the pairs nearly as wide
@@ -142,17 +136,10 @@ pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> 
     // Second opinion: the pair whose two edges step with one sign most strongly and most often
     // (ice darker or brighter than a uniform backdrop on both sides).
     let mut by_step: Option<(f64, Band)> = None;
-    for (i, a) in cand.iter().enumerate() {
-        for b in cand.iter().skip(i + 1) {
-            let (b_theta, b_rho) = align(a, b);
-            let gap = (b_rho - a.rho).abs();
-            if (b_theta - a.theta).abs() < 1.5_f64.to_radians() && gap > 3.0 && gap < max_gap {
-                let band = Band::from_edges(*a, Line { theta: b_theta, rho: b_rho });
-                let score = step_support(&img, &band);
-                if score > by_step.map_or(0.0, |b| b.0) {
-                    by_step = Some((score, band));
-                }
-            }
+    for band in &bands {
+        let score = step_support(&img, band);
+        if score > by_step.map_or(0.0, |b| b.0) {
+            by_step = Some((score, *band));
         }
     }
     let mut out: Vec<Band> = by_profile.into_iter().collect();
@@ -165,6 +152,17 @@ pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> 
         return Err(MeasureError::ConductorNotFound);
     }
     Ok(out)
+}
+
+/// Every pair of candidate lines within 1.5° of parallel and 3 px to `max_gap` apart, as a band.
+fn pairs(cand: &[Line], max_gap: f64) -> impl Iterator<Item = Band> + '_ {
+    cand.iter().enumerate().flat_map(move |(i, a)| {
+        cand.iter().skip(i + 1).filter_map(move |b| {
+            let (b_theta, b_rho) = align(a, b);
+            let gap = (b_rho - a.rho).abs();
+            ((b_theta - a.theta).abs() < 1.5_f64.to_radians() && gap > 3.0 && gap < max_gap).then(|| Band::from_edges(*a, Line { theta: b_theta, rho: b_rho }))
+        })
+    })
 }
 
 /// Same-sign step support: at stations along the band, the step just across each edge (inside
