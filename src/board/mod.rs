@@ -10,7 +10,7 @@
 
 use crate::calib::{CalibError, StereoCalib};
 use serde::{Deserialize, Serialize};
-use std::fmt::{self, Write as _};
+use std::fmt::Write as _;
 use std::path::{Component, Path, PathBuf};
 
 /// Longest `inherit` chain accepted, the board file itself included.
@@ -21,9 +21,9 @@ pub const MAX_INHERIT_DEPTH: usize = 8;
 pub const OPENCV_THREADS_ENV: &str = "ICESIGHT_OPENCV_THREADS";
 
 /// Text of `boards/sim.toml`, built in for [`Board::embedded_default`].
-const SIM_TOML: &str = include_str!("../boards/sim.toml");
+const SIM_TOML: &str = include_str!("../../boards/sim.toml");
 /// Text of `boards/base.toml`, which `sim.toml` inherits.
-const BASE_TOML: &str = include_str!("../boards/base.toml");
+const BASE_TOML: &str = include_str!("../../boards/base.toml");
 
 /// What can go wrong loading or checking a board file. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -305,25 +305,6 @@ pub struct MeasureConfig {
     pub baseline: Baseline,
 }
 
-/// What [`Board::check`] found: the summary to print and the warnings (not errors).
-#[derive(Debug, Clone, PartialEq)]
-pub struct CheckReport {
-    /// Lines of `label  value`, one per aspect of the board.
-    pub summary: String,
-    /// Things that work but deserve attention.
-    pub warnings: Vec<String>,
-}
-
-impl fmt::Display for CheckReport {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.summary)?;
-        for w in &self.warnings {
-            writeln!(f, "warning    {w}")?;
-        }
-        Ok(())
-    }
-}
-
 /// Where the text of a board file comes from: the file system, or the built-in files.
 type Reader<'a> = &'a dyn Fn(&Path) -> Result<String, BoardError>;
 
@@ -490,246 +471,13 @@ impl Board {
         }
     }
 
-    /// Validates the board and its calibration (image size per eye, baseline orientation) and
-    /// says what the application would run with.
-    pub fn check(&self) -> Result<CheckReport, BoardError> {
-        self.validate()?;
-        let path = self.path().to_path_buf();
-        let cal_path = self.paths.calibration.clone();
-        let calib = StereoCalib::load(&cal_path)
-            .and_then(|c| c.validate().map(|()| c))
-            .map_err(|source| BoardError::Calibration { path: path.clone(), calibration: cal_path.clone(), source })?;
-        let (ew, eh) = self.camera.eye_size();
-        let mut warnings = Vec::new();
-        if calib.width == 0 {
-            warnings.push(format!("calibration {} does not state its image size; assuming {ew}x{eh} px", cal_path.display()));
-        } else if (calib.width, calib.height) != (ew, eh) {
-            return Err(BoardError::CalibrationSize { path, calibration: cal_path, calib_width: calib.width, calib_height: calib.height, eye_width: ew, eye_height: eh });
-        }
-        let calib_baseline = if calib.is_vertical() { Baseline::Vertical } else { Baseline::Horizontal };
-        if calib_baseline != self.measure.baseline {
-            return Err(BoardError::BaselineMismatch { path, calibration: cal_path, board: self.measure.baseline, calib: calib_baseline });
-        }
-        let threads = self.opencv_threads()?;
-        let c = &self.camera;
-        for dev in &c.devices {
-            if !dev.exists() {
-                warnings.push(format!("{} does not exist (yet)", dev.display()));
-            }
-        }
-        if let Some(parent) = self.paths.settings.parent().filter(|p| !p.as_os_str().is_empty()) {
-            if !parent.is_dir() {
-                warnings.push(format!("settings folder {} does not exist", parent.display()));
-            }
-        }
-        let needed = self.image_buffer_bytes();
-        let budget = u64::from(self.board.memory_budget_mb) * 1_000_000;
-        if needed * 2 > budget {
-            warnings.push(format!("image buffers alone take {} MB, over half the {} MB budget", needed / 1_000_000, self.board.memory_budget_mb));
-        }
-        let b = &self.board;
-        let files: Vec<String> = self.files.iter().map(|p| p.display().to_string()).collect();
-        let devices: Vec<String> = c.devices.iter().map(|p| p.display().to_string()).collect();
-        let (ww, wh) = (ew / self.frame.downscale, eh / self.frame.downscale);
-        let m = &self.measure;
-        let mut s = String::new();
-        // Writing into a String cannot fail.
-        let _ = writeln!(s, "board      {} ({}): {}", b.name, b.target, b.description);
-        let _ = writeln!(s, "files      {}", files.join(" <- "));
-        let _ = writeln!(
-            s,
-            "camera     {:?} {} {:?} {}x{} px @ {} frames/s -> eyes {ew}x{eh} px, pairing {} ms, timeout {} ms, exposure {}, gain {}",
-            c.layout,
-            devices.join(" + "),
-            c.pixel_format,
-            c.width,
-            c.height,
-            c.fps,
-            c.pairing_tolerance_ms,
-            c.timeout_ms,
-            c.exposure_us.map_or("auto".to_string(), |e| format!("{e} µs")),
-            c.gain.map_or("auto".to_string(), |g| g.to_string()),
-        );
-        let _ = writeln!(s, "frame      downscale {} -> {ww}x{wh} px, crop {}x{} px", self.frame.downscale, self.frame.crop_width, self.frame.crop_height);
-        let _ = writeln!(
-            s,
-            "calib      {}: {} px, baseline {:.4} m {:?}, fx {:.1} px",
-            cal_path.display(),
-            if calib.width == 0 { "size unstated".to_string() } else { format!("{}x{}", calib.width, calib.height) },
-            calib.baseline_m(),
-            calib_baseline,
-            calib.left.fx,
-        );
-        let _ = writeln!(s, "measure    every {} s, bare conductor {} mm, ice {} kg/m³", m.interval_s, m.bare_diameter_mm, m.ice_density_kg_m3);
-        let _ = writeln!(s, "alarm      {}", inline(&self.alarm));
-        let _ = writeln!(s, "modbus     {}", inline(&self.modbus));
-        let _ = writeln!(s, "pipeline   {}", stages(&self.pipeline));
-        let _ = writeln!(s, "paths      settings {}, diagnostics {}", self.paths.settings.display(), self.paths.diagnostics_dir.display());
-        let _ = writeln!(s, "memory     image buffers ~{} MB of {} MB budget", needed.div_ceil(1_000_000), b.memory_budget_mb);
-        let _ = writeln!(s, "opencv     threads {threads}{}", if std::env::var_os(OPENCV_THREADS_ENV).is_some() { format!(" (from {OPENCV_THREADS_ENV})") } else { String::new() });
-        Ok(CheckReport { summary: s, warnings })
-    }
 }
 
-/// A raw section on one line: `a = 1, b.c = "x"`.
-fn inline(t: &toml::Table) -> String {
-    fn walk(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
-        for (k, v) in t {
-            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-            match v {
-                toml::Value::Table(sub) => walk(&key, sub, out),
-                other => out.push(format!("{key} = {other}")),
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk("", t, &mut out);
-    if out.is_empty() {
-        "(defaults)".to_string()
-    } else {
-        out.join(", ")
-    }
-}
+mod check;
+mod inherit;
 
-/// The stages of a raw `[pipeline]` section with their `enabled` flags: `crop on, enhance off`.
-fn stages(t: &toml::Table) -> String {
-    let mut out: Vec<String> = Vec::new();
-    for (k, v) in t {
-        match v {
-            toml::Value::Table(sub) => match sub.get("enabled").and_then(toml::Value::as_bool) {
-                Some(on) => out.push(format!("{k} {}", if on { "on" } else { "off" })),
-                None => out.push(k.clone()),
-            },
-            other => out.push(format!("{k} = {other}")),
-        }
-    }
-    if out.is_empty() {
-        "(defaults)".to_string()
-    } else {
-        out.join(", ")
-    }
-}
-
-/// Reads the board file and its inherit chain: `(path, table without "inherit")`, board first.
-fn load_chain(path: &Path, read: Reader<'_>) -> Result<Vec<(PathBuf, toml::Table)>, BoardError> {
-    let mut chain: Vec<(PathBuf, toml::Table)> = Vec::new();
-    let mut seen: Vec<PathBuf> = Vec::new();
-    let mut next = Some(path.to_path_buf());
-    while let Some(p) = next.take() {
-        let id = identity(&p);
-        if seen.contains(&id) {
-            let mut names: Vec<String> = chain.iter().map(|(q, _)| q.display().to_string()).collect();
-            names.push(p.display().to_string());
-            let from = chain.last().map_or_else(|| p.clone(), |(q, _)| q.clone());
-            return Err(BoardError::InheritCycle { path: from, chain: names.join(" -> ") });
-        }
-        if chain.len() == MAX_INHERIT_DEPTH {
-            let from = chain.last().map_or_else(|| p.clone(), |(q, _)| q.clone());
-            return Err(BoardError::InheritDepth { path: from, limit: MAX_INHERIT_DEPTH });
-        }
-        let text = read(&p)?;
-        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| BoardError::Syntax { path: p.clone(), message: e.to_string().trim().to_string() })?;
-        match table.remove("inherit") {
-            None => {}
-            Some(toml::Value::String(rel)) => {
-                let dir = p.parent().unwrap_or(Path::new(""));
-                next = Some(dir.join(rel));
-            }
-            Some(_) => return Err(BoardError::InheritNotString { path: p }),
-        }
-        seen.push(id);
-        chain.push((p, table));
-    }
-    Ok(chain)
-}
-
-/// A path's identity for cycle detection: canonical when the file exists, lexical otherwise.
-fn identity(p: &Path) -> PathBuf {
-    std::fs::canonicalize(p).unwrap_or_else(|_| {
-        let mut out = PathBuf::new();
-        for c in p.components() {
-            match c {
-                Component::CurDir => {}
-                Component::ParentDir if out.file_name().is_some() => {
-                    out.pop();
-                }
-                other => out.push(other.as_os_str()),
-            }
-        }
-        out
-    })
-}
-
-/// Merges `over` into `base`: tables recursively, anything else replaced.
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
-    }
-}
-
-/// The dotted key (or table) a deserialization error is about. A table carries no positions, so
-/// the merged document is printed and deserialized once more from text, whose error has a span;
-/// the key is read off the line the span starts on and the table header above it.
-fn key_at_error(merged: &toml::Table) -> Option<String> {
-    let text = toml::to_string(merged).ok()?;
-    let span = toml::from_str::<Board>(&text).err()?.span()?;
-    let before = text.get(..span.start)?;
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let line = text[line_start..].lines().next()?.trim();
-    let header = |l: &str| l.trim().trim_start_matches('[').trim_end_matches(']').trim().to_string();
-    if line.starts_with('[') {
-        return Some(header(line));
-    }
-    let key = line.split_once('=')?.0.trim();
-    match before[..line_start].lines().rev().find(|l| l.starts_with('[')) {
-        Some(h) => Some(format!("{}.{key}", header(h))),
-        None => Some(key.to_string()),
-    }
-}
-
-/// The field name of serde's "unknown field `x`, expected one of `a`, `b`" message, and the
-/// expected names.
-fn unknown_field(message: &str) -> Option<(&str, Vec<&str>)> {
-    let rest = message.split_once("unknown field `")?.1;
-    let (name, tail) = rest.split_once('`')?;
-    let expected = tail.split('`').skip(1).step_by(2).collect();
-    Some((name, expected))
-}
-
-/// The file of the chain (board first) holding the unknown key `name`, with its dotted path. When
-/// several tables hold a key of that name, the one whose other keys are all among `expected` (the
-/// struct serde was filling) is preferred.
-fn locate_key(chain: &[(PathBuf, toml::Table)], name: &str, expected: &[&str]) -> Option<(PathBuf, String)> {
-    fn find(prefix: &str, t: &toml::Table, name: &str, out: &mut Vec<(String, bool)>, expected: &[&str]) {
-        if t.contains_key(name) {
-            let fits = t.keys().all(|k| k == name || expected.contains(&k.as_str()));
-            out.push((if prefix.is_empty() { name.to_string() } else { format!("{prefix}.{name}") }, fits));
-        }
-        for (k, v) in t {
-            // The raw sections may hold any key; an unknown key is never inside them.
-            if prefix.is_empty() && matches!(k.as_str(), "alarm" | "modbus" | "pipeline") {
-                continue;
-            }
-            if let toml::Value::Table(sub) = v {
-                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                find(&key, sub, name, out, expected);
-            }
-        }
-    }
-    let mut found: Vec<(PathBuf, String, bool)> = Vec::new();
-    for (p, t) in chain {
-        let mut out = Vec::new();
-        find("", t, name, &mut out, expected);
-        found.extend(out.into_iter().map(|(k, fits)| (p.clone(), k, fits)));
-    }
-    let best = found.iter().position(|f| f.2).unwrap_or(0);
-    found.into_iter().nth(best).map(|(p, k, _)| (p, k))
-}
+pub use check::CheckReport;
+use inherit::{key_at_error, load_chain, locate_key, merge, unknown_field};
 
 #[cfg(test)]
 mod tests {
