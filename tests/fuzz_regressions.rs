@@ -114,10 +114,15 @@ fn write_fuzz_seed_corpus() {
 
     // Calibrations: the fixtures' files as they are, and what we write.
     let mut calibs = Vec::new();
-    for rig in ["lab-1", "lab-2-raw-dim"] {
-        let path = root.join("fixtures").join(rig).join("calib.yml");
-        put("calib_yaml", &format!("{rig}.yml"), &std::fs::read(&path).expect("fixture calib"));
-        calibs.push((rig.to_string(), StereoCalib::load(&path).expect("fixture calib loads")));
+    for folder in ["fixtures", "calib"] {
+        let Ok(rigs) = std::fs::read_dir(root.join(folder)) else { continue };
+        for rig in rigs.flatten() {
+            let path = rig.path().join("calib.yml");
+            let Ok(bytes) = std::fs::read(&path) else { continue };
+            let rig = rig.file_name().to_string_lossy().to_string();
+            put("calib_yaml", &format!("{rig}.yml"), &bytes);
+            calibs.push((rig, StereoCalib::load(&path).expect("calibration in the repository loads")));
+        }
     }
     let scene_cfg = {
         let mut c = icesight::synth::SceneConfig::preset(icesight::synth::Preset::Lab, 1);
