@@ -15,5 +15,6 @@ mod measure;
 mod modbus;
 mod pipeline;
 mod props;
+mod soak_faults;
 mod readme;
 mod synth;
