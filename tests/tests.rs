@@ -2,6 +2,7 @@
 
 mod common;
 mod alarm;
+mod bench;
 mod board;
 mod calib;
 mod calibrate;

@@ -2,6 +2,7 @@
 # Installs what building and testing icesight needs on Debian bookworm (idempotent; run as root).
 #   tools/setup.sh          system packages for building
 #   tools/setup.sh --test   plus the real Modbus clients used by the tests (mbpoll, pymodbus in .venv)
+#                           and the Python + OpenCV paper chain's packages (benches/paper_chain.py)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 pkgs=(libopencv-dev clang libclang-dev pkg-config linux-libc-dev)
@@ -21,5 +22,11 @@ if [ "${1:-}" = "--test" ]; then
     rm -rf .venv
     python3 -m venv .venv
     .venv/bin/pip install --quiet --disable-pip-version-check 'pymodbus>=3.10,<4'
+  fi
+  if ! .venv/bin/python -c 'import cv2, pywt, numpy; cv2.ximgproc.guidedFilter' 2>/dev/null; then
+    # The system OpenCV is 4.6 (Debian bookworm): the same version from PyPI, contrib for the
+    # guided filter; its wheels are built against numpy 1.x.
+    echo "setup: adding OpenCV 4.6, numpy and PyWavelets to .venv (benches/paper_chain.py)"
+    .venv/bin/pip install --quiet --disable-pip-version-check 'opencv-contrib-python-headless==4.6.0.66' 'numpy<2' 'PyWavelets<1.7'
   fi
 fi

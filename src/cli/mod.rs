@@ -1,5 +1,6 @@
 //! The command line: one file per subcommand; `main.rs` only parses and reports.
 
+pub mod bench;
 pub mod calibrate;
 pub mod check;
 pub mod eval_cmd;
@@ -69,6 +70,8 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Soak the measurement loop on replayed pairs and report memory growth.
     Soak(soak::SoakArgs),
+    /// Time every method and stage on generated pairs, against the floor and the Python chain.
+    Bench(bench::BenchArgs),
 }
 
 /// Runs a parsed command line.
@@ -80,6 +83,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Registers(a) => registers::run(&a),
         Command::Check(a) => check::run(&a),
         Command::Soak(a) => soak::run(&a),
+        Command::Bench(a) => bench::run(&a),
         Command::Measure(a) => measure::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
         Command::Match(a) => match_cmd::run(&a),

@@ -6,12 +6,14 @@
 //! down cleanly. `icesight run` drives a camera, `icesight simulate` stored pairs: same code.
 
 pub mod annotate;
+mod chain;
 mod engine;
 mod runner;
 pub mod source;
 pub mod system;
 mod workspace;
 
+pub use chain::{Chain, ChainTimings};
 pub use engine::{Cycle, Engine, Report, Timings};
 pub use runner::{Device, RunSummary};
 pub use workspace::{scale_calibration, Calibrations, Workspace, MAX_CALIBRATIONS};

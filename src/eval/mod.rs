@@ -1,6 +1,7 @@
 //! Evaluation against exact ground truth: precision / recall / F1 per pair (issue 3's
 //! definitions), the paper's Table 1 as mean ± sd per method, PNG charts and annotated images.
 
+pub mod bench;
 pub mod metrics;
 pub mod plots;
 pub mod report;

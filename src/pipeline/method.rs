@@ -165,6 +165,12 @@ impl PipelineConfig {
     }
 }
 
+fn add(sum: &mut [f64; 6], v: [f64; 6]) {
+    for (s, v) in sum.iter_mut().zip(v) {
+        *s += v;
+    }
+}
+
 /// The pipeline with every buffer it needs, created once and reused for every pair.
 pub struct Pipeline {
     cfg: PipelineConfig,
@@ -233,6 +239,24 @@ impl Pipeline {
         &self.cfg
     }
 
+    /// The rectified pair of the last [`Pipeline::run_into`] with a calibrated geometry (empty
+    /// `Mat`s otherwise): the measurement works on these, so a frame is remapped once.
+    pub fn rectified(&self) -> (&Mat, &Mat) {
+        (&self.rect[0], &self.rect[1])
+    }
+
+    /// The last run's kept matches in the rectified frame (unscaled), as
+    /// `[x_left, y_left, x_right, y_right]`, appended to `out`.
+    pub fn kept_rectified(&self, out: &mut Vec<[f64; 4]>) {
+        let s = self.cfg.preprocess.effective_scale();
+        for (k, &keep) in self.inliers.iter().enumerate() {
+            let (Some(l), Some(r)) = (self.pl.get(k), self.pr.get(k)) else { continue };
+            if keep && l.0.is_finite() && r.0.is_finite() && r.1.is_finite() {
+                out.push([unscale(l.0 as f64, s), unscale(l.1 as f64, s), unscale(r.0 as f64, s), unscale(r.1 as f64, s)]);
+            }
+        }
+    }
+
     /// Runs the pipeline on one pair (8-bit BGR or grey images of the same size).
     pub fn run(&mut self, left: &Mat, right: &Mat, geom: &Geometry) -> Result<MatchResult, PipelineError> {
         let mut out = MatchResult::default();
@@ -283,6 +307,7 @@ impl Pipeline {
                     Mat::roi(&self.work[side], crop)?.copy_to(&mut self.cropped[side])?;
                     self.enh.apply(&cfg.enhance, &self.cropped[side], &mut self.enhanced[side], s, ch)?;
                     out.timings.enhance_ms += ms_since(t);
+                    add(&mut out.timings.enhance_stages_ms, self.enh.stage_ms());
                     (crop, &self.enhanced[side])
                 } else {
                     Mat::roi(&self.work[side], crop)?.copy_to(&mut self.cropped[side])?;
@@ -292,6 +317,7 @@ impl Pipeline {
                 let t = Instant::now();
                 self.enh.apply(&cfg.enhance, &self.work[side], &mut self.enhanced[side], s, ch)?;
                 out.timings.enhance_ms += ms_since(t);
+                add(&mut out.timings.enhance_stages_ms, self.enh.stage_ms());
                 let t = Instant::now();
                 let c = self.cropper.find(&cfg.crop, &self.enhanced[side], s)?;
                 masked = c.masked;

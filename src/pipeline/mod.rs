@@ -73,6 +73,8 @@ pub struct Timings {
     pub preprocess_ms: f64,
     /// All enhancement filters (ms).
     pub enhance_ms: f64,
+    /// Each filter (ms), in [`enhance::STAGES`] order; both images summed.
+    pub enhance_stages_ms: [f64; 6],
     /// Conductor crop (ms).
     pub crop_ms: f64,
     /// Key-point detection and description (ms).

@@ -83,6 +83,9 @@ impl EnhanceConfig {
     }
 }
 
+/// The filters in chain order, as [`Enhancer::stage_ms`] reports them.
+pub const STAGES: [&str; 6] = ["msr", "clahe", "unsharp", "wavelet", "bilateral", "guided"];
+
 /// The enhancement chain with every buffer it needs.
 #[derive(Default)]
 pub struct Enhancer {
@@ -92,6 +95,7 @@ pub struct Enhancer {
     wavelet: wavelet::Wavelet,
     a: Mat,
     b: Mat,
+    stage_ms: [f64; 6],
 }
 
 impl Enhancer {
@@ -99,9 +103,12 @@ impl Enhancer {
     /// `scale` is the preprocess factor `s` that spatial parameters are multiplied by.
     pub fn apply(&mut self, cfg: &EnhanceConfig, src: &Mat, dst: &mut Mat, scale: f64, ch: Channels) -> Result<(), PipelineError> {
         let mut have = false; // true once self.a holds the current image
+        self.stage_ms = [0.0; 6];
+        let mut k = 0; // index into STAGES
         macro_rules! stage {
             ($on:expr, |$i:ident, $o:ident| $body:expr) => {
                 if cfg.enabled && $on {
+                    let t = std::time::Instant::now();
                     {
                         let $i: &Mat = if have { &self.a } else { src };
                         let $o: &mut Mat = &mut self.b;
@@ -109,7 +116,9 @@ impl Enhancer {
                     }
                     std::mem::swap(&mut self.a, &mut self.b);
                     have = true;
+                    self.stage_ms[k] = super::ms_since(t);
                 }
+                k += 1;
             };
         }
         stage!(cfg.msr.enabled, |i, o| self.msr.apply(&cfg.msr, i, o, scale));
@@ -118,12 +127,20 @@ impl Enhancer {
         stage!(cfg.wavelet.enabled, |i, o| self.wavelet.apply(&cfg.wavelet, i, o));
         stage!(cfg.bilateral.enabled, |i, o| cfg.bilateral.apply(i, o, scale));
         stage!(cfg.guided.enabled, |i, o| cfg.guided.apply(i, o, scale));
+        debug_assert_eq!(k, STAGES.len());
         if have {
             std::mem::swap(dst, &mut self.a);
         } else {
             src.copy_to(dst)?;
         }
         Ok(())
+    }
+}
+
+impl Enhancer {
+    /// Time of each filter in the last [`Enhancer::apply`] (ms, [`STAGES`] order; 0 when off).
+    pub fn stage_ms(&self) -> [f64; 6] {
+        self.stage_ms
     }
 }
 
