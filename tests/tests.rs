@@ -17,5 +17,6 @@ mod modbus;
 mod pipeline;
 mod props;
 mod soak_faults;
+mod stereo;
 mod readme;
 mod synth;

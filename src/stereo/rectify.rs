@@ -24,9 +24,21 @@ fn read<const R: usize, const C: usize>(m: &Mat) -> Result<[[f64; C]; R], Stereo
 }
 
 /// A rectified stereo rig at one image size: maps, rectified projections, point transforms.
+///
+/// The rectified images may be a fixed window of the full rectified frame ([`Rectifier::cropped`]):
+/// the maps then cover only that window, and every rectified coordinate (p1, p2, matches) is in
+/// the window's pixels.
 pub struct Rectifier {
     calib: StereoCalib,
+    /// Input image size.
+    input: Size,
+    /// Rectified (output) image size.
     size: Size,
+    /// Top-left of the output window in the full rectified frame.
+    origin: (i32, i32),
+    k: [Mat; 2],
+    d: [Mat; 2],
+    r: [Mat; 2],
     r1: Matrix3<f64>,
     r2: Matrix3<f64>,
     p1: Matrix3x4<f64>,
@@ -54,29 +66,74 @@ impl Rectifier {
             &k1, &d1, &k2, &d2, size, &r, &t, &mut r1, &mut r2, &mut p1, &mut p2, &mut q,
             opencv::calib3d::CALIB_ZERO_DISPARITY, 0.0, size, Some(&mut roi1), Some(&mut roi2),
         )?;
-        let mut map_l = (Mat::default(), Mat::default());
-        let mut map_r = (Mat::default(), Mat::default());
-        opencv::calib3d::init_undistort_rectify_map(&k1, &d1, &r1, &p1, size, CV_16SC2, &mut map_l.0, &mut map_l.1)?;
-        opencv::calib3d::init_undistort_rectify_map(&k2, &d2, &r2, &p2, size, CV_16SC2, &mut map_r.0, &mut map_r.1)?;
         let to3 = |a: [[f64; 3]; 3]| Matrix3::from_fn(|i, j| a[i][j]);
         let to34 = |a: [[f64; 4]; 3]| Matrix3x4::from_fn(|i, j| a[i][j]);
         let p2m = to34(read::<3, 4>(&p2)?);
-        Ok(Rectifier {
+        let mut out = Rectifier {
             calib: calib.clone(),
+            input: size,
             size,
+            origin: (0, 0),
             r1: to3(read::<3, 3>(&r1)?),
             r2: to3(read::<3, 3>(&r2)?),
             p1: to34(read::<3, 4>(&p1)?),
             vertical: p2m[(1, 3)].abs() > p2m[(0, 3)].abs(),
             p2: p2m,
-            map_l,
-            map_r,
-        })
+            k: [k1, k2],
+            d: [d1, d2],
+            r: [r1, r2],
+            map_l: (Mat::default(), Mat::default()),
+            map_r: (Mat::default(), Mat::default()),
+        };
+        out.build_maps()?;
+        Ok(out)
     }
 
-    /// Image size (px).
+    /// The maps for the output window (`size` at `origin`): the rectified projections with the
+    /// principal point moved by the window's origin.
+    fn build_maps(&mut self) -> Result<(), StereoError> {
+        let mat34 = |p: &Matrix3x4<f64>| Mat::from_slice_2d(&[[p[(0, 0)], p[(0, 1)], p[(0, 2)], p[(0, 3)]], [p[(1, 0)], p[(1, 1)], p[(1, 2)], p[(1, 3)]], [p[(2, 0)], p[(2, 1)], p[(2, 2)], p[(2, 3)]]]);
+        let (p1, p2) = (mat34(&self.p1)?, mat34(&self.p2)?);
+        let [k1, k2] = &self.k;
+        let [d1, d2] = &self.d;
+        let [r1, r2] = &self.r;
+        opencv::calib3d::init_undistort_rectify_map(k1, d1, r1, &p1, self.size, CV_16SC2, &mut self.map_l.0, &mut self.map_l.1)?;
+        opencv::calib3d::init_undistort_rectify_map(k2, d2, r2, &p2, self.size, CV_16SC2, &mut self.map_r.0, &mut self.map_r.1)?;
+        Ok(())
+    }
+
+    /// The same rig rectifying only the window `width`×`height` at (`x`, `y`) of the full
+    /// rectified frame: maps, buffers and every later stage work on the window alone.
+    pub fn cropped(mut self, x: u32, y: u32, width: u32, height: u32) -> Result<Rectifier, StereoError> {
+        let (fw, fh) = (self.input.width as u32, self.input.height as u32);
+        if width == 0 || height == 0 || x.saturating_add(width) > fw || y.saturating_add(height) > fh {
+            return Err(StereoError::Calibration(format!("crop {width}x{height} at ({x}, {y}) does not fit the {fw}x{fh} px frame")));
+        }
+        let (dx, dy) = (f64::from(x) - f64::from(self.origin.0), f64::from(y) - f64::from(self.origin.1));
+        for p in [&mut self.p1, &mut self.p2] {
+            // P' = S·P with S shifting pixels by −(dx, dy): only the principal point moves.
+            p[(0, 2)] -= dx;
+            p[(1, 2)] -= dy;
+        }
+        self.origin = (x as i32, y as i32);
+        self.size = Size::new(width as i32, height as i32);
+        self.build_maps()?;
+        Ok(self)
+    }
+
+    /// Rectified (output) image size (px).
     pub fn size(&self) -> (u32, u32) {
         (self.size.width as u32, self.size.height as u32)
+    }
+
+    /// Input image size (px): the frames [`Rectifier::remap_pair`] accepts.
+    pub fn input_size(&self) -> (u32, u32) {
+        (self.input.width as u32, self.input.height as u32)
+    }
+
+    /// Top-left of the output window in the full rectified frame (px).
+    pub fn origin(&self) -> (u32, u32) {
+        (self.origin.0 as u32, self.origin.1 as u32)
     }
 
     /// True when the rectified pair is stacked vertically (disparity along y).
@@ -129,8 +186,8 @@ impl Rectifier {
     /// Remaps both images into the rectified frame; outputs are reused when size and type match.
     pub fn remap_pair(&self, left: &Mat, right: &Mat, out_left: &mut Mat, out_right: &mut Mat) -> Result<(), StereoError> {
         for img in [left, right] {
-            if img.cols() != self.size.width || img.rows() != self.size.height {
-                return Err(StereoError::SizeMismatch { calib_width: self.size.width as u32, calib_height: self.size.height as u32, width: img.cols().max(0) as u32, height: img.rows().max(0) as u32 });
+            if img.cols() != self.input.width || img.rows() != self.input.height {
+                return Err(StereoError::SizeMismatch { calib_width: self.input.width as u32, calib_height: self.input.height as u32, width: img.cols().max(0) as u32, height: img.rows().max(0) as u32 });
             }
         }
         let interp = opencv::imgproc::INTER_LINEAR;
