@@ -121,6 +121,13 @@ fn wrong_values_are_errors_naming_the_field() {
     let p = write(&dir, "crop.toml", &board_text("[frame]\ndownscale = 2\n"));
     let err = Board::load(&p).expect_err("1024x512 crop cannot fit a 640x480 eye");
     assert!(matches!(err, BoardError::Invalid { field: "frame.crop_width", .. }), "{err}");
+    let p = write(&dir, "cropx.toml", &board_text("[frame]\ncrop_x = 300\n"));
+    let err = Board::load(&p).expect_err("1024 px from x = 300 leaves a 1280 px eye");
+    assert!(matches!(err, BoardError::Invalid { field: "frame.crop_x", .. }) && err.to_string().contains("(300, 224)"), "{err}");
+    let p = write(&dir, "cropxy.toml", &board_text("[frame]\ncrop_x = 256\ncrop_y = 10\n"));
+    let b = Board::load(&p).expect("a crop that fits");
+    assert_eq!(b.frame.crop_window(1280, 960), (256, 10, 1024, 512));
+    assert_eq!(Board::embedded_default().expect("sim").frame.crop_window(1280, 960), (0, 224, 1280, 512), "centred when not given");
     // 5120x2880 MJPEG: four capture buffers alone are 118 MB.
     let big = board_text("").replace("[board]\n", "[board]\nmemory_budget_mb = 64\n").replace("height = 960", "height = 2880").replace("2560", "5120");
     let p = write(&dir, "mem.toml", &big);

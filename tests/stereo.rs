@@ -49,3 +49,19 @@ fn a_cropped_rectifier_is_a_window_of_the_full_frame() {
     }
     assert!(Rectifier::new(&calib, 1280, 960).and_then(|c| c.cropped(300, 0, 1024, 512)).is_err(), "a window outside the frame is refused");
 }
+
+
+#[test]
+fn the_loop_rectifies_only_the_boards_crop() {
+    let board = icesight::board::Board::embedded_default().expect("sim board");
+    let calib = crate::common::fixtures().join("lab-1").join("calib.yml");
+    let c = icesight::device::Calibrations::load_cropped(&calib, &[], true, (1280, 960), 1, Some(&board.frame));
+    let r = c.for_pair(None).expect("built");
+    assert_eq!((r.input_size(), r.size(), r.origin()), ((1280, 960), (1280, 512), (0, 224)));
+    // A stored pair of another size gets the crop centred in its own frame.
+    let mut small = board.frame.clone();
+    (small.crop_x, small.crop_y) = (Some(600), None);
+    let c = icesight::device::Calibrations::load_cropped(&calib, &[], true, (1280, 960), 2, Some(&small));
+    let r = c.for_pair(None).expect("built at 640x480");
+    assert_eq!((r.input_size(), r.size(), r.origin()), ((640, 480), (640, 480), (0, 0)), "the crop is clamped to the smaller eye");
+}

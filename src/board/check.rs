@@ -83,7 +83,8 @@ impl Board {
             c.exposure_us.map_or("auto".to_string(), |e| format!("{e} µs")),
             c.gain.map_or("auto".to_string(), |g| g.to_string()),
         );
-        let _ = writeln!(s, "frame      downscale {} -> {ww}x{wh} px, crop {}x{} px", self.frame.downscale, self.frame.crop_width, self.frame.crop_height);
+        let (cx, cy, cw, ch) = self.frame.crop_window(ww, wh);
+        let _ = writeln!(s, "frame      downscale {} -> {ww}x{wh} px, crop {cw}x{ch} px at ({cx}, {cy}) (rectification maps for the crop only)", self.frame.downscale);
         let _ = writeln!(
             s,
             "calib      {}: {} px, baseline {:.4} m {:?}, fx {:.1} px",

@@ -266,6 +266,22 @@ pub struct FrameConfig {
     pub crop_width: u32,
     /// Height of the crop around the conductor, after downscaling (px).
     pub crop_height: u32,
+    /// Left edge of the crop in the rectified, downscaled eye (px); centred when left out. The
+    /// maps cover only the crop: set it where the conductor crosses the view (the diagnostic
+    /// image shows the crop).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crop_x: Option<u32>,
+    /// Top edge of the crop (px); centred when left out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crop_y: Option<u32>,
+}
+
+impl FrameConfig {
+    /// The crop window `(x, y, width, height)` in a working eye of `ww`×`wh` px.
+    pub fn crop_window(&self, ww: u32, wh: u32) -> (u32, u32, u32, u32) {
+        let (cw, ch) = (self.crop_width.min(ww), self.crop_height.min(wh));
+        (self.crop_x.unwrap_or((ww - cw) / 2), self.crop_y.unwrap_or((wh - ch) / 2), cw, ch)
+    }
 }
 
 /// `[paths]`.
@@ -425,6 +441,11 @@ impl Board {
         if f.crop_width < 32 || f.crop_height < 32 || f.crop_width > ww || f.crop_height > wh {
             return Err(self.invalid("frame.crop_width", format!("crop {}x{} px must be at least 32x32 and fit in the {ww}x{wh} px working eye", f.crop_width, f.crop_height)));
         }
+        let (x, y, cw, ch) = f.crop_window(ww, wh);
+        if x + cw > ww || y + ch > wh {
+            let field = if x + cw > ww { "frame.crop_x" } else { "frame.crop_y" };
+            return Err(self.invalid(field, format!("crop {cw}x{ch} px at ({x}, {y}) does not fit in the {ww}x{wh} px working eye")));
+        }
         let m = &self.measure;
         if !(m.interval_s.is_finite() && m.interval_s >= 0.1 && m.interval_s <= 86_400.0) {
             return Err(self.invalid("measure.interval_s", format!("{} s is outside 0.1..=86400", m.interval_s)));
@@ -444,9 +465,10 @@ impl Board {
     }
 
     /// Estimate of the image buffers the fixed-memory pipeline allocates (bytes): 4 V4L2 buffers
-    /// per device (2 bytes/px bound for YUYV and MJPEG), the two decoded BGR eyes, their
-    /// rectification maps (CV_16SC2 + CV_16UC1, 6 bytes/px) and grey images at working size, and
-    /// 8 float scratch images of the crop. A lower bound: feature buffers are not counted.
+    /// per device (2 bytes/px bound for YUYV and MJPEG), the two decoded BGR eyes, the reduced
+    /// eyes when downscaling, rectification maps (CV_16SC2 + CV_16UC1, 6 bytes/px), the rectified
+    /// BGR and grey images of the crop, and 8 float scratch images of the crop. A lower bound:
+    /// feature buffers are not counted.
     pub fn image_buffer_bytes(&self) -> u64 {
         let c = &self.camera;
         let devices = if c.layout == Layout::TwoDevices { 2 } else { 1 };
@@ -456,7 +478,8 @@ impl Board {
         let ds = u64::from(self.frame.downscale.max(1));
         let work = eye / (ds * ds);
         let crop = u64::from(self.frame.crop_width) * u64::from(self.frame.crop_height);
-        devices * 4 * frame * 2 + 2 * eye * 3 + 2 * work * (6 + 1) + 8 * crop * 4
+        let reduced = if ds > 1 { 2 * work * 3 } else { 0 };
+        devices * 4 * frame * 2 + 2 * eye * 3 + reduced + 2 * crop * (6 + 3 + 1) + 8 * crop * 4
     }
 
     /// OpenCV's thread count to set at start-up: [`OPENCV_THREADS_ENV`] when set, otherwise

@@ -50,7 +50,7 @@ pub fn start(board: &Board, o: &Overrides<'_>, observer: Box<dyn FnMut(&Report) 
     }
     cfg.validate().map_err(|e| input(e.to_string()))?;
     let opened = source::open(&board.camera, o.frames, o.once).map_err(|e| input(e.to_string()))?;
-    let calibs = Calibrations::load(&cfg.calibration, &opened.pair_calibrations, o.calib.is_some(), cfg.eye_size, cfg.downscale);
+    let calibs = Calibrations::load_cropped(&cfg.calibration, &opened.pair_calibrations, o.calib.is_some(), cfg.eye_size, cfg.downscale, Some(&cfg.frame));
     tracing::info!(board = %cfg.name, source = %opened.source.describe(), calibrations = calibs.len(), interval_s = cfg.interval_s, "device starting");
     Device::start(cfg, opened.source, calibs, o.once, observer).map_err(|e| match e {
         crate::device::DeviceError::Modbus(m) => CliError::Internal(format!("{m} (another icesight running? choose another address with --modbus)")),

@@ -74,7 +74,7 @@ pub fn run(args: &SoakArgs) -> Result<(), CliError> {
     opencv::core::set_num_threads(cfg.opencv_threads).map_err(|e| internal(e.to_string()))?;
     let opened = source::stored(&frames, false).map_err(|e| CliError::Input(e.to_string()))?;
     let default = opened.pair_calibrations.first().cloned().unwrap_or_else(|| cfg.calibration.clone());
-    let calibs = Calibrations::load(&default, &opened.pair_calibrations, false, cfg.eye_size, cfg.downscale);
+    let calibs = Calibrations::load_cropped(&default, &opened.pair_calibrations, false, cfg.eye_size, cfg.downscale, Some(&cfg.frame));
     let store = SettingsStore::in_memory(cfg.default_settings());
     let (tx, _rx) = tokio::sync::watch::channel(RegisterSnapshot::empty());
     let mut engine = Engine::new(cfg, opened.source, calibs, tx, store.subscribe()).map_err(|e| internal(e.to_string()))?;

@@ -97,9 +97,10 @@ impl Engine {
     pub fn new(cfg: DeviceConfig, source: Box<dyn FrameSource>, calibs: Calibrations, snapshot: watch::Sender<RegisterSnapshot>, settings: watch::Receiver<Settings>) -> Result<Engine, DeviceError> {
         cfg.validate()?;
         let ds = calibs.downscale();
-        let eye = calibs.max_size().map_or(cfg.eye_size, |(w, h)| (w * ds, h * ds));
-        let work = calibs.max_size().unwrap_or((cfg.eye_size.0 / ds, cfg.eye_size.1 / ds));
-        let ws = Workspace::new(eye, work, ds, cfg.diagnostics_dir.as_deref())?;
+        let eye = calibs.max_input_size().map_or(cfg.eye_size, |(w, h)| (w * ds, h * ds));
+        let work = calibs.max_input_size().unwrap_or((cfg.eye_size.0 / ds, cfg.eye_size.1 / ds));
+        let rect = calibs.max_size().unwrap_or(work);
+        let ws = Workspace::new(eye, work, rect, ds, cfg.diagnostics_dir.as_deref())?;
         let now = Instant::now();
         let mut alarm = AlarmMachine::new(cfg.alarm.clone(), 0.0);
         alarm.set_health(true, !calibs.is_empty());
@@ -277,7 +278,7 @@ impl Engine {
             return Cycle::Measured;
         };
         let ds = self.calibs.downscale();
-        let (rw, rh) = rect.size();
+        let (rw, rh) = rect.input_size();
         let (ew, eh) = (rw * ds, rh * ds);
         let p = &self.ws.pair;
         for (w, h) in [(p.left.cols(), p.left.rows()), (p.right.cols(), p.right.rows())] {

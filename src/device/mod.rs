@@ -103,6 +103,8 @@ pub struct DeviceConfig {
     pub eye_size: (u32, u32),
     /// Integer reduction of each eye before rectification (1 = full size).
     pub downscale: u32,
+    /// The board's `[frame]`: rectification maps cover only its crop window.
+    pub frame: crate::board::FrameConfig,
     /// Measurement settings (bare diameter and density are replaced by the live settings).
     pub measure: MeasureConfig,
     /// Alarm section.
@@ -145,6 +147,7 @@ impl DeviceConfig {
             interval_from_settings: true,
             eye_size: board.camera.eye_size(),
             downscale: board.frame.downscale.max(1),
+            frame: board.frame.clone(),
             measure,
             alarm,
             modbus,

@@ -41,13 +41,22 @@ pub struct Calibrations {
     /// Ignore per-pair calibrations (a `--calib` override).
     fixed: bool,
     downscale: u32,
+    /// The board's `[frame]`: the crop window of the working eye.
+    crop: Option<crate::board::FrameConfig>,
 }
 
 impl Calibrations {
     /// Loads `default` and every path in `per_pair` (duplicates once). A calibration that fails
     /// to load is logged and left out: pairs needing it measure as "calibration invalid".
     pub fn load(default: &Path, per_pair: &[PathBuf], fixed: bool, eye_size: (u32, u32), downscale: u32) -> Calibrations {
-        let mut c = Calibrations { entries: heapless::Vec::new(), default: None, fixed, downscale: downscale.max(1) };
+        Calibrations::load_cropped(default, per_pair, fixed, eye_size, downscale, None)
+    }
+
+    /// As [`Calibrations::load`], every rectifier mapping only the board's crop window of the
+    /// working eye (see [`crate::board::FrameConfig::crop_window`]).
+    pub fn load_cropped(default: &Path, per_pair: &[PathBuf], fixed: bool, eye_size: (u32, u32), downscale: u32, crop: Option<&crate::board::FrameConfig>) -> Calibrations {
+        let crop = crop.cloned();
+        let mut c = Calibrations { entries: heapless::Vec::new(), default: None, fixed, downscale: downscale.max(1), crop };
         c.default = c.add(default, eye_size);
         if !fixed {
             for p in per_pair {
@@ -67,7 +76,8 @@ impl Calibrations {
             if w % ds != 0 || h % ds != 0 {
                 return Err(format!("{w}x{h} px is not divisible by downscale {ds}"));
             }
-            Rectifier::new(&scale_calibration(&calib, ds), w / ds, h / ds).map_err(|e| e.to_string())
+            let window = self.window(w / ds, h / ds);
+            Rectifier::with_window(&scale_calibration(&calib, ds), w / ds, h / ds, window).map_err(|e| e.to_string())
         });
         match built {
             Ok(r) => {
@@ -85,6 +95,16 @@ impl Calibrations {
         }
     }
 
+    /// The crop window for a working eye of `ww`×`wh` px (`None`: the whole eye). A stored pair
+    /// of another size than the board's camera gets the crop centred.
+    fn window(&self, ww: u32, wh: u32) -> Option<(u32, u32, u32, u32)> {
+        let (mut x, mut y, cw, ch) = self.crop.as_ref()?.crop_window(ww, wh);
+        if x + cw > ww || y + ch > wh {
+            (x, y) = ((ww - cw) / 2, (wh - ch) / 2);
+        }
+        ((x, y, cw, ch) != (0, 0, ww, wh)).then_some((x, y, cw, ch))
+    }
+
     /// The rectifier for a pair carrying `pair_calib` (or the board's when `None` or fixed).
     pub fn for_pair(&self, pair_calib: Option<&Path>) -> Option<&Rectifier> {
         let idx = match pair_calib {
@@ -99,9 +119,14 @@ impl Calibrations {
         self.downscale
     }
 
-    /// Largest working size among the rectifiers (px), for sizing buffers.
+    /// Largest rectified (output) size among the rectifiers (px), for sizing buffers.
     pub fn max_size(&self) -> Option<(u32, u32)> {
         self.entries.iter().map(|e| e.1.size()).max_by_key(|s| u64::from(s.0) * u64::from(s.1))
+    }
+
+    /// Largest input size among the rectifiers (px, working eye after downscale).
+    pub fn max_input_size(&self) -> Option<(u32, u32)> {
+        self.entries.iter().map(|e| e.1.input_size()).max_by_key(|s| u64::from(s.0) * u64::from(s.1))
     }
 
     /// Number of rectifiers built.
@@ -139,18 +164,20 @@ fn bgr(w: u32, h: u32) -> Result<Mat, DeviceError> {
 }
 
 impl Workspace {
-    /// Buffers for eyes of `eye_size` reduced by `downscale` to `work_size`; a canvas when
+    /// Buffers for eyes of `eye_size` reduced by `downscale` to `work_size` and rectified into
+    /// `rect_size` (the crop window); a canvas when
     /// `diagnostics` names a folder (created here).
-    pub fn new(eye_size: (u32, u32), work_size: (u32, u32), downscale: u32, diagnostics: Option<&Path>) -> Result<Workspace, DeviceError> {
+    pub fn new(eye_size: (u32, u32), work_size: (u32, u32), rect_size: (u32, u32), downscale: u32, diagnostics: Option<&Path>) -> Result<Workspace, DeviceError> {
         let (ew, eh) = eye_size;
         let (ww, wh) = work_size;
+        let (rw, rh) = rect_size;
         let pair = StereoPair { left: bgr(ew, eh)?, right: bgr(ew, eh)?, ..StereoPair::default() };
         let (small_l, small_r) = if downscale > 1 { (bgr(ww, wh)?, bgr(ww, wh)?) } else { (Mat::default(), Mat::default()) };
         let canvas = match diagnostics {
-            Some(dir) => Some(Canvas::new(dir, ww, wh)?),
+            Some(dir) => Some(Canvas::new(dir, rw, rh)?),
             None => None,
         };
-        Ok(Workspace { pair, small_l, small_r, rect_l: bgr(ww, wh)?, rect_r: bgr(ww, wh)?, measure: crate::measure::Workspace::default(), canvas })
+        Ok(Workspace { pair, small_l, small_r, rect_l: bgr(rw, rh)?, rect_r: bgr(rw, rh)?, measure: crate::measure::Workspace::default(), canvas })
     }
 
     /// Bytes held by the image buffers (an estimate from their sizes; the maps are in the

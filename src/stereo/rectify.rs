@@ -51,6 +51,12 @@ pub struct Rectifier {
 impl Rectifier {
     /// Computes the rectification for images of `width`×`height` and builds the remap tables.
     pub fn new(calib: &StereoCalib, width: u32, height: u32) -> Result<Rectifier, StereoError> {
+        Rectifier::with_window(calib, width, height, None)
+    }
+
+    /// As [`Rectifier::new`], with maps for the window `(x, y, width, height)` of the rectified
+    /// frame only (see [`Rectifier::cropped`]); the full-frame maps are never built.
+    pub fn with_window(calib: &StereoCalib, width: u32, height: u32, window: Option<(u32, u32, u32, u32)>) -> Result<Rectifier, StereoError> {
         calib.validate().map_err(|e| StereoError::Calibration(e.to_string()))?;
         if calib.width != 0 && (calib.width != width || calib.height != height) {
             return Err(StereoError::SizeMismatch { calib_width: calib.width, calib_height: calib.height, width, height });
@@ -85,6 +91,9 @@ impl Rectifier {
             map_l: (Mat::default(), Mat::default()),
             map_r: (Mat::default(), Mat::default()),
         };
+        if let Some((x, y, w, h)) = window {
+            out.set_window(x, y, w, h)?;
+        }
         out.build_maps()?;
         Ok(out)
     }
@@ -105,6 +114,12 @@ impl Rectifier {
     /// The same rig rectifying only the window `width`×`height` at (`x`, `y`) of the full
     /// rectified frame: maps, buffers and every later stage work on the window alone.
     pub fn cropped(mut self, x: u32, y: u32, width: u32, height: u32) -> Result<Rectifier, StereoError> {
+        self.set_window(x, y, width, height)?;
+        self.build_maps()?;
+        Ok(self)
+    }
+
+    fn set_window(&mut self, x: u32, y: u32, width: u32, height: u32) -> Result<(), StereoError> {
         let (fw, fh) = (self.input.width as u32, self.input.height as u32);
         if width == 0 || height == 0 || x.saturating_add(width) > fw || y.saturating_add(height) > fh {
             return Err(StereoError::Calibration(format!("crop {width}x{height} at ({x}, {y}) does not fit the {fw}x{fh} px frame")));
@@ -117,8 +132,7 @@ impl Rectifier {
         }
         self.origin = (x as i32, y as i32);
         self.size = Size::new(width as i32, height as i32);
-        self.build_maps()?;
-        Ok(self)
+        Ok(())
     }
 
     /// Rectified (output) image size (px).
