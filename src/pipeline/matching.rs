@@ -171,6 +171,8 @@ pub struct Matcher {
     seeds: Vec<(f64, f64, f64)>,
     near: Vec<(f64, f64)>,
     window: Vec<Option<(f64, f64)>>,
+    right_pts: Vec<(f32, f32)>,
+    taken: Vec<bool>,
 }
 
 impl Matcher {
@@ -225,7 +227,9 @@ impl Matcher {
         }
         // Uniqueness: a right key point keeps only its best left partner.
         out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
-        let mut taken = vec![false; r.len()];
+        let taken = &mut self.taken;
+        taken.clear();
+        taken.resize(r.len(), false);
         out.retain(|m| m.right == NO_KEYPOINT || !taken.get_mut(m.right as usize).map_or(false, |t| std::mem::replace(t, true)));
         Ok(())
     }
@@ -269,27 +273,29 @@ impl Matcher {
         if kl.is_empty() || kr.is_empty() || dl.rows() as usize != kl.len() || dr.rows() as usize != kr.len() {
             return Ok(());
         }
-        let pr: Vec<(f32, f32)> = kr.iter().map(|k| (k.pt().x, k.pt().y)).collect();
+        let Matcher { order, cands, window: windows, right_pts: pr, .. } = self;
+        pr.clear();
+        pr.extend(kr.iter().map(|k| (k.pt().x, k.pt().y)));
         // Right points sorted by their across-baseline coordinate v for a band lookup.
-        self.order.clear();
-        self.order.extend(pr.iter().enumerate().map(|(i, &p)| (band.uv(p).1 as f32, i as u32)));
-        self.order.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let propagated = !self.window.is_empty();
+        order.clear();
+        order.extend(pr.iter().enumerate().map(|(i, &p)| (band.uv(p).1 as f32, i as u32)));
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let propagated = !windows.is_empty();
         for (i, kp) in kl.iter().enumerate() {
             let pl = (kp.pt().x, kp.pt().y);
             let (ul, vl) = band.uv(pl);
             let vl = vl as f32;
             let window = if propagated {
-                match self.window.get(i + off_l as usize).copied().flatten() {
+                match windows.get(i + off_l as usize).copied().flatten() {
                     Some(w) => Some(w),
                     None => continue,
                 }
             } else {
                 None
             };
-            let start = self.order.partition_point(|e| e.0 < vl - band.half_px as f32);
-            self.cands.clear();
-            for &(v, j) in &self.order[start..] {
+            let start = order.partition_point(|e| e.0 < vl - band.half_px as f32);
+            cands.clear();
+            for &(v, j) in &order[start..] {
                 if v > vl + band.half_px as f32 {
                     break;
                 }
@@ -304,7 +310,7 @@ impl Matcher {
                     }
                 }
                 let d = if binary { hamming(dl.at_row::<u8>(i as i32)?, dr.at_row::<u8>(ju as i32)?) } else { l2(dl.at_row::<f32>(i as i32)?, dr.at_row::<f32>(ju as i32)?) };
-                self.cands.push((d, j));
+                cands.push((d, j));
             }
             let fill = |out: &mut Vec<Tentative>| {
                 if let (true, Some((a, b))) = (cfg.fill, window) {
@@ -314,7 +320,7 @@ impl Matcher {
                     out.push(Tentative { left: i as u32 + off_l, right: NO_KEYPOINT, distance: f32::INFINITY, hint });
                 }
             };
-            let Some(&(best, best_j)) = self.cands.iter().min_by(|a, b| a.0.total_cmp(&b.0)) else {
+            let Some(&(best, best_j)) = cands.iter().min_by(|a, b| a.0.total_cmp(&b.0)) else {
                 fill(out);
                 continue;
             };
@@ -322,8 +328,7 @@ impl Matcher {
             // The competitor: the best other candidate; in the propagated pass only one that is
             // spatially distinct from the winner (a near-duplicate detection is the same spot).
             let distinct = if propagated { cfg.distinct_px } else { 0.0 };
-            let second = self
-                .cands
+            let second = cands
                 .iter()
                 .filter(|&&(_, j)| j != best_j && { let q = pr[j as usize]; (q.0 - bp.0).hypot(q.1 - bp.1) > distinct })
                 .map(|c| c.0)

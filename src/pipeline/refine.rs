@@ -154,6 +154,9 @@ pub struct Refiner {
     mask: Mat,
     best_mask: Vec<bool>,
     near: Vec<(f64, f64)>,
+    kept: Vec<(f64, f64, f64)>,
+    verdict: Vec<bool>,
+    scores: Vec<f64>,
 }
 
 fn robust_flag(r: Robust, fundamental: bool) -> i32 {
@@ -190,7 +193,7 @@ impl Refiner {
                 let mut confirmed = false;
                 if let (true, Some((li, ri))) = (cfg.subpixel, images) {
                     if li.typ() == opencv::core::CV_8UC1 && ri.typ() == opencv::core::CV_8UC1 {
-                        subpixel(cfg, &b, li, ri, left, right, weak)?;
+                        subpixel(cfg, &b, li, ri, left, right, weak, &mut self.scores)?;
                         confirmed = true;
                     }
                 }
@@ -294,28 +297,27 @@ impl Refiner {
 
     /// Rejects matches whose disparity disagrees with the median of their nearest kept neighbours.
     fn consistency(&mut self, cfg: &RefineConfig, band: &Band, scale: f64, left: &[(f32, f32)], right: &[(f32, f32)], inliers: &mut [bool]) {
-        let kept: Vec<(f64, f64, f64)> = (0..inliers.len())
-            .filter(|&i| inliers[i])
-            .map(|i| {
-                let ((ul, vl), (ur, _)) = (band.uv(left[i]), band.uv(right[i]));
-                (ul, vl, ul - ur)
-            })
-            .collect();
+        let Refiner { near, kept, verdict, .. } = self;
+        kept.clear();
+        kept.extend((0..inliers.len()).filter(|&i| inliers[i]).map(|i| {
+            let ((ul, vl), (ur, _)) = (band.uv(left[i]), band.uv(right[i]));
+            (ul, vl, ul - ur)
+        }));
         let k = cfg.neighbours.max(1);
         if kept.len() <= k {
             return;
         }
-        let mut verdict = Vec::with_capacity(kept.len());
+        verdict.clear();
         for (i, &(u, v, d)) in kept.iter().enumerate() {
-            self.near.clear();
-            self.near.extend(kept.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, &(u2, v2, d2))| ((u2 - u).powi(2) + (v2 - v).powi(2), d2)));
-            self.near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
-            let nb = &mut self.near[..k];
+            near.clear();
+            near.extend(kept.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, &(u2, v2, d2))| ((u2 - u).powi(2) + (v2 - v).powi(2), d2)));
+            near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+            let nb = &mut near[..k];
             nb.sort_by(|a, b| a.1.total_cmp(&b.1));
             let med = nb[k / 2].1;
             verdict.push((d - med).abs() <= cfg.consistency_px * scale + cfg.consistency_frac * med.abs());
         }
-        let mut it = verdict.into_iter();
+        let mut it = verdict.iter().copied();
         for flag in inliers.iter_mut().filter(|f| **f) {
             *flag = it.next().unwrap_or(false);
         }
@@ -351,15 +353,15 @@ fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by):
 
 /// Moves each right point to the correlation peak along the epipolar line through its left
 /// point (sub-pixel by a parabola through the peak and its neighbours); NaN when the peak is
-/// below `min_ncc` or at the search border.
-fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool]) -> Result<(), PipelineError> {
+/// below `min_ncc` or at the search border. `scores` is scratch space.
+#[allow(clippy::too_many_arguments)]
+fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool], scores: &mut Vec<f64>) -> Result<(), PipelineError> {
     let (w, h) = (li.cols() as usize, li.rows() as usize);
     if ri.cols() as usize != w || ri.rows() as usize != h || !li.is_continuous() || !ri.is_continuous() {
         return Ok(());
     }
     let (a, b) = (li.data_typed::<u8>()?, ri.data_typed::<u8>()?);
     let ph = cfg.patch_half_px as i64;
-    let mut scores = Vec::with_capacity((2 * cfg.fill_search_px.max(cfg.search_px) + 1) as usize);
     for (i, (l, rp)) in left.iter().zip(right.iter_mut()).enumerate() {
         let is_weak = weak.get(i).copied().unwrap_or(false);
         let (r, min_ncc) = if is_weak { (cfg.fill_search_px as i64, cfg.fill_min_ncc) } else { (cfg.search_px as i64, cfg.min_ncc) };
@@ -462,7 +464,7 @@ mod tests {
         for half in [5, 7] {
             let mut r = r0.clone();
             let cfg = RefineConfig { patch_half_px: half, min_peak_curvature: 0.0, ..RefineConfig::default() };
-            subpixel(&cfg, &band, &blur, &right, &l, &mut r, &[]).unwrap();
+            subpixel(&cfg, &band, &blur, &right, &l, &mut r, &[], &mut Vec::new()).unwrap();
             let err: Vec<f32> = l.iter().zip(&r).map(|(a, b)| (a.0 - b.0 - 7.4).abs()).collect();
             let mean = err.iter().sum::<f32>() / err.len() as f32;
             let max = err.iter().cloned().fold(0.0, f32::max);
