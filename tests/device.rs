@@ -233,10 +233,12 @@ fn steady_state_allocations_per_measurement() {
         let ws = engine.workspace();
         let (l, r) = (ws.rect_l.clone(), ws.rect_r.clone());
         let rect = icesight::stereo::Rectifier::new(&icesight::calib::StereoCalib::load(&pair.join("calib.yml")).expect("calib"), 320, 240).expect("rect");
-        let mut mws = icesight::measure::Workspace::default();
+        let (mut mws, mut details) = (icesight::measure::Workspace::default(), icesight::measure::Details::default());
         let cfgm = icesight::measure::MeasureConfig::default();
-        let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm);
-        let measure: Vec<u64> = (0..3).map(|_| allocations(|| { let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm); })).collect();
+        for _ in 0..3 {
+            let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm, &mut details);
+        }
+        let measure: Vec<u64> = (0..3).map(|_| allocations(|| { let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm, &mut details); })).collect();
         eprintln!("annotate {annotate}: cycle {per:?}, measure_rectified alone {measure:?} Rust heap allocations");
         assert!(per.iter().all(|&n| n == per[0]) && measure.iter().all(|&n| n == measure[0]), "a fixed count per measurement, no growth");
         counts.push(per[0] - measure[0]);

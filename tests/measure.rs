@@ -1,6 +1,6 @@
 //! The measurement against exact synthetic ground truth.
 
-use icesight::measure::{measure_rectified, MeasureConfig, Quality, Reason, Workspace};
+use icesight::measure::{measure_rectified, Details, MeasureConfig, Quality, Reason, Workspace};
 use icesight::stereo::Rectifier;
 use icesight::synth::{self, Eye, Preset, SceneConfig};
 use opencv::core::Mat;
@@ -10,7 +10,8 @@ fn run(cfg: &SceneConfig) -> (icesight::measure::Measurement, icesight::measure:
     let rect = Rectifier::new(&scene.calib, cfg.width, cfg.height).expect("rectifier");
     let (mut l, mut r) = (Mat::default(), Mat::default());
     rect.remap_pair(&scene.left, &scene.right, &mut l, &mut r).expect("remap");
-    let (m, d) = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default());
+    let mut d = Details::default();
+    let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut d);
     (m, d, scene, rect)
 }
 
@@ -75,13 +76,13 @@ fn no_conductor_and_uniform_images_are_invalid_not_numbers() {
     let sky = Mat::new_rows_cols_with_default(240, 320, opencv::core::CV_8UC3, opencv::core::Scalar::all(235.0)).unwrap();
     let black = Mat::new_rows_cols_with_default(240, 320, opencv::core::CV_8UC3, opencv::core::Scalar::all(0.0)).unwrap();
     for (name, img, reason) in [("sky", &sky, Reason::ConductorNotFound), ("black", &black, Reason::TooDark)] {
-        let (m, _) = measure_rectified(&mut Workspace::default(), &rect, img, img, &[], &MeasureConfig::default());
+        let m = measure_rectified(&mut Workspace::default(), &rect, img, img, &[], &MeasureConfig::default(), &mut Details::default());
         assert_eq!(m.quality, Quality::Invalid, "{name}");
         assert_eq!(m.reason, reason, "{name}");
         assert!(m.diameter_mm.is_nan());
     }
     let small = Mat::new_rows_cols_with_default(100, 100, opencv::core::CV_8UC3, opencv::core::Scalar::all(128.0)).unwrap();
-    let (m, _) = measure_rectified(&mut Workspace::default(), &rect, &small, &small, &[], &MeasureConfig::default());
+    let m = measure_rectified(&mut Workspace::default(), &rect, &small, &small, &[], &MeasureConfig::default(), &mut Details::default());
     assert_eq!(m.reason, Reason::CalibrationMismatch);
 }
 
@@ -99,7 +100,7 @@ fn shared_scenes_from_another_renderer_measure_or_say_why_not() {
         let rect = Rectifier::new(&calib, truth.width, truth.height).expect("rectifier");
         let (mut l, mut r) = (Mat::default(), Mat::default());
         rect.remap_pair(&read("left.png"), &read("right.png"), &mut l, &mut r).expect("remap");
-        let (m, _) = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default());
+        let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut Details::default());
         let err = m.diameter_mm - truth.diameter_m * 1000.0;
         eprintln!("{name}: D {:.3} ± {:.3} mm (error {err:+.3}), {:?} {:?}", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason);
         if m.quality == Quality::Ok {
@@ -111,3 +112,4 @@ fn shared_scenes_from_another_renderer_measure_or_say_why_not() {
     }
     assert!(ok >= 3, "only {ok} of 4 shared scenes measured");
 }
+

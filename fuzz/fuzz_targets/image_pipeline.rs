@@ -13,7 +13,7 @@
 use std::cell::RefCell;
 
 use icesight::calib::StereoCalib;
-use icesight::measure::{measure_rectified, MeasureConfig, Quality, Workspace};
+use icesight::measure::{measure_rectified, Details, MeasureConfig, Quality, Workspace};
 use icesight::pipeline::{Geometry, Method, Pipeline, PipelineError, Rectify};
 use icesight::stereo::camera::Camera;
 use icesight::stereo::Rectifier;
@@ -29,6 +29,7 @@ struct State {
     rect: Rectifier,
     pipelines: Vec<Pipeline>,
     ws: Workspace,
+    details: Details,
     cfg: MeasureConfig,
 }
 
@@ -47,7 +48,7 @@ fn state() -> State {
     let rect = Rectifier::new(&calib, W, H).expect("ideal rig rectifies");
     let pipelines = Method::ALL.iter().map(|&m| Pipeline::for_method(m).expect("preset")).collect();
     let cfg = MeasureConfig { min_stations: 5, min_points: 5, ..MeasureConfig::default() };
-    State { rect, pipelines, ws: Workspace::default(), cfg }
+    State { rect, pipelines, ws: Workspace::default(), details: Details::default(), cfg }
 }
 
 /// The rig as the pipeline's rectification (an adapter of our own, so that this target does not
@@ -126,8 +127,8 @@ fuzz_target!(
                 pipelines[method].run(&left, &right, &Geometry::Raw)
             };
         }
-        let State { rect, ws, cfg, .. } = &mut *st;
-        let (m, _) = measure_rectified(ws, rect, &l, &r, &[], cfg);
+        let State { rect, ws, details, cfg, .. } = &mut *st;
+        let m = measure_rectified(ws, rect, &l, &r, &[], cfg, details);
         if m.quality == Quality::Invalid {
             assert!(m.diameter_mm.is_nan(), "invalid measurement with a number: {m:?}");
         } else {

@@ -1,7 +1,7 @@
 //! `icesight measure`: one stereo pair, one measurement.
 
 use crate::calib::StereoCalib;
-use crate::measure::{measure_rectified, MeasureConfig, Workspace};
+use crate::measure::{measure_rectified, Details, MeasureConfig, Workspace};
 use crate::stereo::Rectifier;
 use opencv::core::Mat;
 use opencv::prelude::*;
@@ -61,16 +61,17 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     let t0 = Instant::now();
     let rect = Rectifier::new(&calib, left.cols() as u32, left.rows() as u32);
     let (mut rl, mut rr) = (Mat::default(), Mat::default());
-    let (m, details, rect_ms, rect) = match rect {
+    let mut details = Details::default();
+    let (m, rect_ms, rect) = match rect {
         Ok(rect) => {
             rect.remap_pair(&left, &right, &mut rl, &mut rr).map_err(|e| super::CliError::Internal(e.to_string()))?;
             let rect_ms = t0.elapsed().as_secs_f64() * 1e3;
-            let (m, d) = measure_rectified(&mut Workspace::default(), &rect, &rl, &rr, &[], &cfg);
-            (m, d, rect_ms, Some(rect))
+            let m = measure_rectified(&mut Workspace::default(), &rect, &rl, &rr, &[], &cfg, &mut details);
+            (m, rect_ms, Some(rect))
         }
         Err(_) => {
             (rl, rr) = (left.clone(), right.clone());
-            (crate::measure::Measurement::invalid(crate::measure::Reason::CalibrationMismatch), Default::default(), 0.0, None)
+            (crate::measure::Measurement::invalid(crate::measure::Reason::CalibrationMismatch), 0.0, None)
         }
     };
     if let Some(out) = &args.annotate {
@@ -82,8 +83,8 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     }
     let mut timings = serde_json::Map::new();
     timings.insert("rectify".into(), rect_ms.into());
-    for (k, v) in &details.timings_ms {
-        timings.insert((*k).into(), (*v).into());
+    for (k, v) in details.timings.stages() {
+        timings.insert(k.into(), v.into());
     }
     let matches: Vec<[f64; 4]> = match &rect {
         Some(r) => details

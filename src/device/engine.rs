@@ -219,11 +219,13 @@ impl Engine {
         let retry_s = self.cfg.backoff.delay_s(self.camera.failures);
         tracing::warn!(failures = self.camera.failures, retry_s, "camera fault: {e}");
         let m = Measurement::invalid(Reason::CameraFault);
-        self.finish(m, None, Some(e), Timings { total_ms: ms(t0), ..Timings::default() }, observer);
+        self.finish(m, false, Some(e), Timings { total_ms: ms(t0), ..Timings::default() }, observer);
         Cycle::CameraFault
     }
 
-    fn finish(&mut self, m: Measurement, details: Option<&crate::measure::Details>, error: Option<&CaptureError>, mut timings: Timings, observer: &mut dyn FnMut(&Report)) {
+    /// Publishes `m` and reports it; `measured` says the workspace's details belong to it (the
+    /// annotation draws them).
+    fn finish(&mut self, m: Measurement, measured: bool, error: Option<&CaptureError>, mut timings: Timings, observer: &mut dyn FnMut(&Report)) {
         let now_s = self.now_s();
         let th = self.settings.borrow().thresholds();
         self.status = self.alarm.observe(&m, &th, now_s);
@@ -232,8 +234,8 @@ impl Engine {
         self.last = Some(m);
         self.publish();
         let name = self.source.pair_name().unwrap_or("");
-        if let (Some(d), Some(c), Some(m)) = (details, self.ws.canvas.as_mut(), self.last.as_ref()) {
-            if let Err(e) = c.draw(&self.ws.rect_l, d, m, name, self.count) {
+        if let (true, Some(c), Some(m)) = (measured, self.ws.canvas.as_mut(), self.last.as_ref()) {
+            if let Err(e) = c.draw(&self.ws.rect_l, &self.ws.details, m, name, self.count) {
                 tracing::warn!("diagnostic image: {e}");
             }
         }
@@ -273,7 +275,7 @@ impl Engine {
         let Some(rect) = self.calibs.for_pair(self.source.calibration()) else {
             self.camera.failures = 0;
             let m = Measurement::invalid(Reason::CalibrationInvalid);
-            self.finish(m, None, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
+            self.finish(m, false, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
             return Cycle::Measured;
         };
         let ds = self.calibs.downscale();
@@ -304,14 +306,14 @@ impl Engine {
         if let Err(e) = rectified {
             tracing::warn!("rectification failed: {e}");
             let m = Measurement::invalid(Reason::CalibrationMismatch);
-            self.finish(m, None, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
+            self.finish(m, false, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
             return Cycle::Measured;
         }
         let rectify_ms = ms(t1);
         let t2 = Instant::now();
-        let (m, details) = measure_rectified(&mut ws.measure, rect, &ws.rect_l, &ws.rect_r, &[], &self.measure_cfg);
+        let m = measure_rectified(&mut ws.measure, rect, &ws.rect_l, &ws.rect_r, &[], &self.measure_cfg, &mut ws.details);
         let measure_ms = ms(t2);
-        self.finish(m, Some(&details), None, Timings { capture_ms, rectify_ms, measure_ms, total_ms: ms(t0) }, observer);
+        self.finish(m, true, None, Timings { capture_ms, rectify_ms, measure_ms, total_ms: ms(t0) }, observer);
         Cycle::Measured
     }
 }

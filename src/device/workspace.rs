@@ -128,8 +128,10 @@ pub struct Workspace {
     pub rect_l: Mat,
     /// Right rectified eye.
     pub rect_r: Mat,
-    /// The measurement's own grey and edge buffers.
+    /// The measurement's own buffers.
     pub measure: crate::measure::Workspace,
+    /// What the last measurement found (drawn by the annotation), reused.
+    pub details: crate::measure::Details,
     /// The annotated diagnostic image and its PNG bytes.
     pub canvas: Option<Canvas>,
 }
@@ -150,7 +152,7 @@ impl Workspace {
             Some(dir) => Some(Canvas::new(dir, ww, wh)?),
             None => None,
         };
-        Ok(Workspace { pair, small_l, small_r, rect_l: bgr(ww, wh)?, rect_r: bgr(ww, wh)?, measure: crate::measure::Workspace::default(), canvas })
+        Ok(Workspace { pair, small_l, small_r, rect_l: bgr(ww, wh)?, rect_r: bgr(ww, wh)?, measure: crate::measure::Workspace::default(), details: crate::measure::Details::default(), canvas })
     }
 
     /// Bytes held by the image buffers (an estimate from their sizes; the maps are in the

@@ -55,9 +55,22 @@ pub enum FitFailure {
     Degenerate,
 }
 
+/// One plane as a 2D line across the axis: unit normal m, offset c, side s, σ (m·q + c = s·r).
+type Line2 = (Vector2<f64>, f64, f64, f64);
+
+/// Buffers of [`fit`], reused from one fit to the next.
+#[derive(Default)]
+pub struct FitScratch {
+    lines: Vec<Line2>,
+    q2: Vec<Vector2<f64>>,
+    rhos: Vec<f64>,
+    abs_res: Vec<f64>,
+}
+
 /// Fits the cylinder. Planes and points are in the rectified left frame (m); the first two planes
 /// must be one camera's two silhouettes.
-pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -> Result<CylinderFit, FitFailure> {
+pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize, scratch: &mut FitScratch) -> Result<CylinderFit, FitFailure> {
+    let FitScratch { lines, q2, rhos, abs_res } = scratch;
     if planes.len() < 2 {
         return Err(FitFailure::BadPlanes);
     }
@@ -78,7 +91,7 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -
     let e2 = a.cross(&e1);
     let to2 = |v: &Vector3<f64>| Vector2::new(v.dot(&e1), v.dot(&e2));
     // 2D lines: m·q + c = s·r.
-    let mut lines = Vec::with_capacity(planes.len());
+    lines.clear();
     for p in planes {
         let n2 = to2(&p.plane.xyz());
         let norm = n2.norm();
@@ -88,7 +101,8 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -
         let s = if n2.dot(&to2(&p.inward)) >= 0.0 { 1.0 } else { -1.0 };
         lines.push((n2 / norm, p.plane.w / norm, s, p.sigma_m.max(1e-7)));
     }
-    let q2: Vec<Vector2<f64>> = points.iter().map(|p| to2(&p.coords)).collect();
+    q2.clear();
+    q2.extend(points.iter().map(|p| to2(&p.coords)));
 
     // Initial guess from the first camera's two planes (through its centre c) and the points.
     let c = to2(&planes[0].centre.coords);
@@ -97,23 +111,24 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -
     let b = (m1 * s1 + m2 * s2).normalize();
     let sin_a = (s1 * m1.dot(&b)).clamp(1e-6, 0.999);
     let cos2 = 1.0 - sin_a * sin_a;
-    let mut rhos: Vec<f64> = q2
-        .iter()
-        .map(|q| {
-            let q = q - c;
-            let qb = q.dot(&b);
-            (qb + (qb * qb - cos2 * q.norm_squared()).max(0.0).sqrt()) / cos2
-        })
-        .filter(|r| r.is_finite() && *r > 0.0)
-        .collect();
+    rhos.clear();
+    rhos.extend(
+        q2.iter()
+            .map(|q| {
+                let q = q - c;
+                let qb = q.dot(&b);
+                (qb + (qb * qb - cos2 * q.norm_squared()).max(0.0).sqrt()) / cos2
+            })
+            .filter(|r| r.is_finite() && *r > 0.0),
+    );
     let mut x = if rhos.len() >= min_points.max(3) {
-        let rho = median(&mut rhos);
+        let rho = median(rhos);
         Vector3::new(c.x + rho * b.x, c.y + rho * b.y, rho * sin_a)
     } else if lines.len() >= 3 {
         // Linear solve of the planes alone.
         let mut ata = Matrix3::zeros();
         let mut atb = Vector3::zeros();
-        for (m, c, s, sig) in &lines {
+        for (m, c, s, sig) in lines.iter() {
             let row = Vector3::new(m.x, m.y, -s) / *sig;
             ata += row * row.transpose();
             atb += row * (-c / sig);
@@ -128,22 +143,23 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize) -
 
     // Robust scale of the point residuals at the initial guess.
     let resid = |x: &Vector3<f64>, q: &Vector2<f64>| (Vector2::new(x.x, x.y) - q).norm() - x.z;
-    let mut abs_res: Vec<f64> = q2.iter().map(|q| resid(&x, q).abs()).collect();
-    let point_sigma = if abs_res.is_empty() { 1.0 } else { (1.4826 * median(&mut abs_res)).max(1e-5) };
+    abs_res.clear();
+    abs_res.extend(q2.iter().map(|q| resid(&x, q).abs()));
+    let point_sigma = if abs_res.is_empty() { 1.0 } else { (1.4826 * median(abs_res)).max(1e-5) };
     let huber = 2.0 * point_sigma;
     let mut normal = Matrix3::zeros();
     let mut used = 0;
     for _ in 0..15 {
         normal = Matrix3::zeros();
         let mut g = Vector3::zeros();
-        for (m, c, s, sig) in &lines {
+        for (m, c, s, sig) in lines.iter() {
             let r = (m.dot(&Vector2::new(x.x, x.y)) + c - s * x.z) / sig;
             let j = Vector3::new(m.x, m.y, -s) / *sig;
             normal += j * j.transpose();
             g += j * r;
         }
         used = 0;
-        for q in &q2 {
+        for q in q2.iter() {
             let d = Vector2::new(x.x, x.y) - q;
             let dist = d.norm().max(1e-12);
             let r = dist - x.z;
@@ -215,7 +231,7 @@ mod tests {
         let (axis_p, a, r) = (Point3::new(0.0, 0.01, 1.5), Vector3::new(1.0, 0.02, 0.1).normalize(), 0.041);
         let mut planes = tangent_planes_from(Point3::origin(), axis_p, a, r).to_vec();
         planes.extend(tangent_planes_from(Point3::new(0.0, 0.2, 0.0), axis_p, a, r));
-        let f = fit(&planes, &[], 20).expect("fit");
+        let f = fit(&planes, &[], 20, &mut FitScratch::default()).expect("fit");
         assert!((f.radius_m - r).abs() < 1e-6, "radius {}", f.radius_m);
     }
 
@@ -232,7 +248,7 @@ mod tests {
                 if i % 10 == 0 { Point3::new(p.x, p.y, p.z - 0.3) } else { p }
             })
             .collect();
-        let f = fit(&planes, &pts, 20).expect("fit");
+        let f = fit(&planes, &pts, 20, &mut FitScratch::default()).expect("fit");
         assert!((f.radius_m - r).abs() < 2e-4, "radius {} vs {r}", f.radius_m);
         assert!(f.radius_sigma_m < 2e-4 && f.radius_sigma_m > 1e-6, "sigma {}", f.radius_sigma_m);
         assert!(f.points_used < 190, "outliers kept: {}", f.points_used);

@@ -29,7 +29,7 @@ impl Default for EdgeParams {
 }
 
 /// One silhouette edge: its subpixel points and the straight line fitted through them.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct EdgeFit {
     /// The fitted line.
     pub line: Line,
@@ -45,7 +45,7 @@ pub struct EdgeFit {
 }
 
 /// Both silhouettes of the conductor in one image.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Silhouette {
     /// The edge on the negative side of the axis normal.
     pub a: EdgeFit,
@@ -55,26 +55,45 @@ pub struct Silhouette {
     pub stations: usize,
 }
 
-/// Finds both silhouette edges along the band: a first pass around the located lines, then a
-/// second, narrower pass around the lines fitted to the first (the located lines may be a pixel
-/// or two off and not quite parallel to the true edges, which matters at the ends of the frame).
-pub fn find_edges(img: &Gray, band: &Band, p: &EdgeParams) -> Result<Silhouette, MeasureError> {
-    let first = find_edges_once(img, band, p)?;
-    let refined = Band::from_edges(first.a.line, first.b.line.aligned_to(&first.a.line));
-    find_edges_once(img, &refined, &EdgeParams { search_px: 2.0, ..*p }).or(Ok(first))
+/// Buffers of [`find_edges`], reused from one band to the next.
+#[derive(Default)]
+pub struct EdgeScratch {
+    profile: Vec<f64>,
+    ra: Vec<f64>,
+    rb: Vec<f64>,
+    second: Silhouette,
 }
 
-fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams) -> Result<Silhouette, MeasureError> {
+/// Finds both silhouette edges along the band into `out`: a first pass around the located lines,
+/// then a second, narrower pass around the lines fitted to the first (the located lines may be a
+/// pixel or two off and not quite parallel to the true edges, which matters at the ends of the
+/// frame). On an error `out` holds nothing of use.
+pub fn find_edges(img: &Gray, band: &Band, p: &EdgeParams, scratch: &mut EdgeScratch, out: &mut Silhouette) -> Result<(), MeasureError> {
+    let EdgeScratch { profile, ra, rb, second } = scratch;
+    find_edges_once(img, band, p, profile, (ra, rb), out)?;
+    let refined = Band::from_edges(out.a.line, out.b.line.aligned_to(&out.a.line));
+    if find_edges_once(img, &refined, &EdgeParams { search_px: 2.0, ..*p }, profile, (ra, rb), second).is_ok() {
+        std::mem::swap(out, second);
+    }
+    Ok(())
+}
+
+/// One pass of [`find_edges`]; `profile` and `ratios` (each edge's texture-to-contrast ratios)
+/// are scratch space.
+fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams, profile: &mut Vec<f64>, ratios: (&mut Vec<f64>, &mut Vec<f64>), out: &mut Silhouette) -> Result<(), MeasureError> {
     let (nx, ny) = band.axis.normal();
     let (tx, ty) = band.axis.direction();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
     let h = band.half_width_px;
     let reach = h * 1.6 + p.search_px + 7.0;
     let diag = ((img.width * img.width + img.height * img.height) as f64).sqrt();
-    let (mut pa, mut pb) = (Vec::new(), Vec::new());
-    let (mut ra, mut rb) = (Vec::new(), Vec::new());
+    let (pa, pb) = (&mut out.a.points, &mut out.b.points);
+    let (ra, rb) = ratios;
+    pa.clear();
+    pb.clear();
+    ra.clear();
+    rb.clear();
     let mut stations = 0;
-    let mut profile = Vec::new();
     let mut s = -diag;
     while s < diag {
         let (cx, cy) = (x0 + s * tx, y0 + s * ty);
@@ -100,8 +119,8 @@ fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams) -> Result<Silhouette
         // Expected offsets of the two edges at this station (they need not be parallel).
         let ha = band.edge_a.distance(cx, cy);
         let hb = band.edge_b.distance(cx, cy);
-        let ea = edge_in_profile(&profile, reach, -ha, p, -1.0);
-        let eb = edge_in_profile(&profile, reach, -hb, p, 1.0);
+        let ea = edge_in_profile(profile, reach, -ha, p, -1.0);
+        let eb = edge_in_profile(profile, reach, -hb, p, 1.0);
         if let (Some((oa, qa)), Some((ob, qb))) = (ea, eb) {
             pa.push((cx + oa * nx, cy + oa * ny));
             pb.push((cx + ob * nx, cy + ob * ny));
@@ -113,11 +132,12 @@ fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams) -> Result<Silhouette
     if stations < 3 {
         return Err(MeasureError::EdgesNotFound { stations });
     }
-    let mut a = fit_line(pa).ok_or(MeasureError::EdgesNotFound { stations })?;
-    let mut b = fit_line(pb).ok_or(MeasureError::EdgesNotFound { stations })?;
-    a.systematic_px = 0.5 * median(&mut ra);
-    b.systematic_px = 0.5 * median(&mut rb);
-    Ok(Silhouette { a, b, stations })
+    for (e, r) in [(&mut out.a, ra), (&mut out.b, rb)] {
+        let (line, rms) = fit_line(&mut e.points).ok_or(MeasureError::EdgesNotFound { stations })?;
+        *e = EdgeFit { line, points: std::mem::take(&mut e.points), rms_px: rms, systematic_px: 0.5 * median(r) };
+    }
+    out.stations = stations;
+    Ok(())
 }
 
 /// Offset (px along the normal) of the edge near `expect`; `outward` is −1 when the outside
@@ -152,7 +172,13 @@ fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outwar
     if (inn - out).abs() < p.min_contrast {
         return None;
     }
-    let inside: Vec<f64> = (2..=6).filter_map(|d| px(k - outward as isize * d)).collect();
+    let mut found = [0.0; 5];
+    let mut n = 0;
+    for v in (2..=6).filter_map(|d| px(k - outward as isize * d)) {
+        found[n] = v;
+        n += 1;
+    }
+    let inside = &found[..n];
     let mean = inside.iter().sum::<f64>() / inside.len().max(1) as f64;
     let spread = (inside.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / inside.len().max(1) as f64).sqrt();
     let (gm, gp) = (grad(k - 1)?.abs(), grad(k + 1)?.abs());
@@ -173,8 +199,9 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-/// Total-least-squares line through points, with two rounds of 3σ rejection.
-pub fn fit_line(mut pts: Vec<(f64, f64)>) -> Option<EdgeFit> {
+/// Total-least-squares line through points, with two rounds of 3σ rejection: (line, RMS
+/// distance of the points kept, px). The points kept are left in `pts`.
+pub fn fit_line(pts: &mut Vec<(f64, f64)>) -> Option<(Line, f64)> {
     let mut line = None;
     for _ in 0..3 {
         if pts.len() < 3 {
@@ -184,7 +211,7 @@ pub fn fit_line(mut pts: Vec<(f64, f64)>) -> Option<EdgeFit> {
         let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
         let (mx, my) = (mx / n, my / n);
         let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-        for &(x, y) in &pts {
+        for &(x, y) in pts.iter() {
             sxx += (x - mx) * (x - mx);
             sxy += (x - mx) * (y - my);
             syy += (y - my) * (y - my);
@@ -205,5 +232,5 @@ pub fn fit_line(mut pts: Vec<(f64, f64)>) -> Option<EdgeFit> {
     let (l, _) = line?;
     let n = pts.len().max(1) as f64;
     let rms = (pts.iter().map(|p| l.distance(p.0, p.1).powi(2)).sum::<f64>() / n).sqrt();
-    Some(EdgeFit { line: l, points: pts, rms_px: rms, systematic_px: 0.0 })
+    Some((l, rms))
 }

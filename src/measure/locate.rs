@@ -38,7 +38,7 @@ impl<'a> Gray<'a> {
 }
 
 /// An image line `n · p = rho` with unit normal n = (cos θ, sin θ).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Line {
     /// Angle of the normal (rad).
     pub theta: f64,
@@ -78,7 +78,7 @@ impl Line {
 }
 
 /// The conductor in one image: its two silhouette lines and the axis between them.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Band {
     /// The axis (mid-line) of the band.
     pub axis: Line,
@@ -98,60 +98,98 @@ impl Band {
     }
 }
 
-/// Finds the conductor as the strongest pair of long, near-parallel straight edges.
-///
-/// Hough runs on a copy downscaled to at most `work_width` px wide; the conductor spans the
-/// frame, so its silhouettes collect the most votes among straight lines.
-///
-/// Two selectors judge the candidate pairs and each names its best band (the same band once when
-/// they agree): the caller measures each hypothesis and keeps the one that fits (see `run.rs`).
-pub fn locate(grey: &Mat, work_width: i32, small: &mut Mat, edges: &mut Mat) -> Result<Vec<Band>, MeasureError> {
-    let scale = (work_width as f64 / grey.cols().max(1) as f64).min(1.0);
-    opencv::imgproc::resize(grey, small, Size::new(0, 0), scale, scale, opencv::imgproc::INTER_AREA)?;
-    opencv::imgproc::canny(small, edges, 20.0, 60.0, 3, true)?;
-    let mut lines = Vector::<Vec2f>::new();
-    let min_votes = (small.cols().max(small.rows()) as f64 * 0.25) as i32;
-    opencv::imgproc::hough_lines(edges, &mut lines, 1.0, std::f64::consts::PI / 720.0, min_votes.max(10), 0.0, 0.0, 0.0, std::f64::consts::PI)?;
-    let cand: Vec<Line> = lines.iter().take(60).map(|l| Line { rho: l[0] as f64 / scale, theta: l[1] as f64 }).collect();
-    let max_gap = grey.rows().max(grey.cols()) as f64 * 0.5;
-    let img = Gray::of(grey)?;
-    // Every near-parallel pair is a candidate. A conductor is one object along its whole length:
-    // the intensity profile across it (its shading) repeats at every station, and both of its
-    // silhouettes are steps at most stations — of either sign, since a shaded limb can be darker
-    // or brighter than a textured background. Of the pairs that pass, the widest wins: any other
-    // passing pair (a shading boundary and one silhouette, duplicates of an edge) lies within it.
-    let bands: Vec<Band> = pairs(&cand, max_gap).collect();
-    let mut valid: Vec<(f64, f64, Band)> = Vec::new();
-    for band in &bands {
-        let (consistency, steps) = support(&img, band);
-        if consistency >= 0.6 && steps >= 0.5 {
-            valid.push((2.0 * band.half_width_px, steps, *band));
+/// Most locator hypotheses per image: one per selector (see [`Locator::locate`]).
+pub const MAX_HYPOTHESES: usize = 2;
+
+/// Most Hough lines considered as silhouette candidates (the strongest first).
+pub const MAX_CANDIDATE_LINES: usize = 60;
+
+/// The bands the locator proposes for one image, best first.
+pub type Hypotheses = heapless::Vec<Band, MAX_HYPOTHESES>;
+
+/// The locator with its buffers: the reduced image, its edges, the Hough lines and the candidate
+/// lists, reused from one image to the next.
+#[derive(Default)]
+pub struct Locator {
+    /// The reduced grey image (also free for a caller's scratch use between calls).
+    pub(super) small: Mat,
+    edges: Mat,
+    lines: Vector<Vec2f>,
+    cand: heapless::Vec<Line, MAX_CANDIDATE_LINES>,
+    pairs: Vec<Band>,
+    valid: Vec<(f64, f64, Band)>,
+    support: Support,
+}
+
+impl Locator {
+    /// Finds the conductor as the strongest pair of long, near-parallel straight edges; writes
+    /// the hypotheses into `out`.
+    ///
+    /// Hough runs on a copy downscaled to at most `work_width` px wide; the conductor spans the
+    /// frame, so its silhouettes collect the most votes among straight lines.
+    ///
+    /// Two selectors judge the candidate pairs and each names its best band (the same band once
+    /// when they agree): the caller measures each hypothesis and keeps the one that fits (see
+    /// `run.rs`).
+    pub fn locate(&mut self, grey: &Mat, work_width: i32, out: &mut Hypotheses) -> Result<(), MeasureError> {
+        out.clear();
+        let scale = (work_width as f64 / grey.cols().max(1) as f64).min(1.0);
+        opencv::imgproc::resize(grey, &mut self.small, Size::new(0, 0), scale, scale, opencv::imgproc::INTER_AREA)?;
+        opencv::imgproc::canny(&self.small, &mut self.edges, 20.0, 60.0, 3, true)?;
+        let min_votes = (self.small.cols().max(self.small.rows()) as f64 * 0.25) as i32;
+        opencv::imgproc::hough_lines(&self.edges, &mut self.lines, 1.0, std::f64::consts::PI / 720.0, min_votes.max(10), 0.0, 0.0, 0.0, std::f64::consts::PI)?;
+        self.cand.clear();
+        for l in self.lines.iter().take(MAX_CANDIDATE_LINES) {
+            // Cannot fail: `take` keeps within the capacity.
+            let _ = self.cand.push(Line { rho: l[0] as f64 / scale, theta: l[1] as f64 });
         }
-    }
-    // Hough's lines come in near-duplicates a pixel or two apart: among the pairs nearly as wide
-    // as the widest, the one whose lines sit on the steps most often is on the silhouettes
-    // (a pair overshooting into a uniform sky still looks consistent, but steps less often).
-    let widest = valid.iter().map(|v| v.0).fold(0.0, f64::max);
-    let by_profile = valid.into_iter().filter(|v| v.0 >= 0.8 * widest).max_by(|x, y| x.1.total_cmp(&y.1).then(x.0.total_cmp(&y.0))).map(|v| v.2);
-    // Second opinion: the pair whose two edges step with one sign most strongly and most often
-    // (ice darker or brighter than a uniform backdrop on both sides).
-    let mut by_step: Option<(f64, Band)> = None;
-    for band in &bands {
-        let score = step_support(&img, band);
-        if score > by_step.map_or(0.0, |b| b.0) {
-            by_step = Some((score, *band));
+        let max_gap = grey.rows().max(grey.cols()) as f64 * 0.5;
+        let img = Gray::of(grey)?;
+        // Every near-parallel pair is a candidate. A conductor is one object along its whole
+        // length: the intensity profile across it (its shading) repeats at every station, and both
+        // of its silhouettes are steps at most stations — of either sign, since a shaded limb can
+        // be darker or brighter than a textured background. Of the pairs that pass, the widest
+        // wins: any other passing pair (a shading boundary and one silhouette, duplicates of an
+        // edge) lies within it.
+        self.pairs.clear();
+        self.pairs.extend(pairs(&self.cand, max_gap));
+        self.valid.clear();
+        for band in &self.pairs {
+            let (consistency, steps) = support(&img, band, &mut self.support);
+            if consistency >= 0.6 && steps >= 0.5 {
+                self.valid.push((2.0 * band.half_width_px, steps, *band));
+            }
         }
-    }
-    let mut out: Vec<Band> = by_profile.into_iter().collect();
-    if let Some((_, b)) = by_step {
-        if !out.iter().any(|o| (o.edge_a.rho - b.edge_a.rho).abs() < 3.0 && (o.edge_b.rho - b.edge_b.rho).abs() < 3.0) {
-            out.push(b);
+        // Hough's lines come in near-duplicates a pixel or two apart: among the pairs nearly as
+        // wide as the widest, the one whose lines sit on the steps most often is on the
+        // silhouettes (a pair overshooting into a uniform sky still looks consistent, but steps
+        // less often).
+        let widest = self.valid.iter().map(|v| v.0).fold(0.0, f64::max);
+        let by_profile = self.valid.iter().filter(|v| v.0 >= 0.8 * widest).max_by(|x, y| x.1.total_cmp(&y.1).then(x.0.total_cmp(&y.0))).map(|v| v.2);
+        // Second opinion: the pair whose two edges step with one sign most strongly and most often
+        // (ice darker or brighter than a uniform backdrop on both sides).
+        let mut by_step: Option<(f64, Band)> = None;
+        for band in &self.pairs {
+            let score = step_support(&img, band);
+            if score > by_step.map_or(0.0, |b| b.0) {
+                by_step = Some((score, *band));
+            }
         }
+        if let Some(b) = by_profile {
+            // Cannot fail: the first of MAX_HYPOTHESES.
+            let _ = out.push(b);
+        }
+        if let Some((_, b)) = by_step {
+            if !out.iter().any(|o| (o.edge_a.rho - b.edge_a.rho).abs() < 3.0 && (o.edge_b.rho - b.edge_b.rho).abs() < 3.0) {
+                // Cannot fail: at most the second of MAX_HYPOTHESES.
+                let _ = out.push(b);
+            }
+        }
+        if out.is_empty() {
+            return Err(MeasureError::ConductorNotFound);
+        }
+        Ok(())
     }
-    if out.is_empty() {
-        return Err(MeasureError::ConductorNotFound);
-    }
-    Ok(out)
 }
 
 /// Every pair of candidate lines within 1.5° of parallel and 3 px to `max_gap` apart, as a band.
@@ -205,15 +243,27 @@ fn step_support(img: &Gray, band: &Band) -> f64 {
     frac * frac * sum / agree.max(1) as f64
 }
 
+/// Samples across the band in one station's profile.
+const PROFILE_SAMPLES: usize = 11;
+
+/// Buffers of [`support`]: the profiles of one band's stations and their sort scratch.
+#[derive(Default)]
+struct Support {
+    profiles: Vec<[f64; PROFILE_SAMPLES]>,
+    col: Vec<f64>,
+    cs: Vec<f64>,
+}
+
 /// (median correlation of each station's cross-band profile with the median profile, fraction of
 /// stations where both edges step by more than 4 grey levels within ±2 px).
-fn support(img: &Gray, band: &Band) -> (f64, f64) {
-    const N: usize = 11;
+fn support(img: &Gray, band: &Band, buf: &mut Support) -> (f64, f64) {
+    const N: usize = PROFILE_SAMPLES;
     let (tx, ty) = band.axis.direction();
     let (nx, ny) = band.axis.normal();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
     let diag = ((img.width.pow(2) + img.height.pow(2)) as f64).sqrt();
-    let mut profiles: Vec<[f64; N]> = Vec::with_capacity(64);
+    let profiles = &mut buf.profiles;
+    profiles.clear();
     let (mut steps, mut total) = (0usize, 0usize);
     let mut s = -diag;
     while s < diag {
@@ -245,7 +295,7 @@ fn support(img: &Gray, band: &Band) -> (f64, f64) {
         return (0.0, 0.0);
     }
     let mut median = [0.0; N];
-    let mut col = Vec::with_capacity(profiles.len());
+    let col = &mut buf.col;
     for (k, m) in median.iter_mut().enumerate() {
         col.clear();
         col.extend(profiles.iter().map(|p| p[k]));
@@ -263,7 +313,9 @@ fn support(img: &Gray, band: &Band) -> (f64, f64) {
         }
         if saa < 1e-9 || sbb < 1e-9 { 0.0 } else { sab / (saa * sbb).sqrt() }
     };
-    let mut cs: Vec<f64> = profiles.iter().map(corr).collect();
+    let cs = &mut buf.cs;
+    cs.clear();
+    cs.extend(profiles.iter().map(corr));
     cs.sort_by(f64::total_cmp);
     (cs[cs.len() / 2], steps as f64 / total.max(1) as f64)
 }

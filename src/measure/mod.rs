@@ -2,14 +2,17 @@
 #![forbid(unsafe_code)]
 
 pub mod annotate;
+mod attempt;
 pub mod cylinder;
 pub mod edges;
 pub mod locate;
 mod run;
 pub mod texture;
 pub mod thickness;
+mod workspace;
 
-pub use run::{measure_rectified, Details, MeasureConfig, Workspace};
+pub use run::{measure_rectified, MeasureConfig};
+pub use workspace::{Details, Timings, Workspace};
 
 use serde::{Deserialize, Serialize};
 

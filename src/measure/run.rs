@@ -1,13 +1,11 @@
 //! One measurement on a rectified pair: locate, edges, texture, cylinder, thickness, quality.
 
-use super::cylinder::{self, CylinderFit, FitFailure, TangentPlane};
-use super::edges::{find_edges, EdgeParams, Silhouette};
-use super::locate::{locate, Band, Gray};
-use super::texture::{correlate, outside_agreement, RectMatch, TextureParams};
+use super::attempt::attempt;
+use super::locate::{Gray, Hypotheses};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
+use super::workspace::{Details, Workspace};
 use super::{MeasureError, Measurement, Quality, Reason};
 use crate::stereo::Rectifier;
-use nalgebra::{Point3, Vector3, Vector4};
 use opencv::core::Mat;
 use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -63,37 +61,6 @@ impl Default for MeasureConfig {
 /// kinder, so the reported uncertainty never claims better.
 pub const EDGE_FLOOR_PX: f64 = 0.15;
 
-/// Buffers reused from one measurement to the next.
-#[derive(Default)]
-pub struct Workspace {
-    grey_l: Mat,
-    grey_r: Mat,
-    small: Mat,
-    edges: Mat,
-}
-
-/// Everything the measurement found, for annotation and diagnosis (rectified pixels).
-#[derive(Debug, Clone, Default)]
-pub struct Details {
-    /// Conductor band in the left and right rectified images.
-    pub bands: Option<(Band, Band)>,
-    /// Silhouettes in the left and right rectified images.
-    pub silhouettes: Option<(Silhouette, Silhouette)>,
-    /// Texture matches used for the range (rectified coordinates).
-    pub texture: Vec<RectMatch>,
-    /// The fitted cylinder (rectified left frame).
-    pub fit: Option<CylinderFitSummary>,
-    /// Stage times (ms): locate, edges, texture, fit.
-    pub timings_ms: Vec<(&'static str, f64)>,
-}
-
-/// The cylinder as reported.
-#[derive(Debug, Clone, Copy)]
-pub struct CylinderFitSummary {
-    /// The fit.
-    pub fit: CylinderFit,
-}
-
 /// Grey copy of `src` in `dst`, stretched to the full 0–255 range through `tmp` so that the
 /// fixed step thresholds mean the same in low light as in daylight.
 fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
@@ -106,103 +73,19 @@ fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
     Ok(())
 }
 
-/// The tangent planes of one camera's silhouette, in the rectified left frame.
-fn planes_of(s: &Silhouette, band: &Band, p: &nalgebra::Matrix3x4<f64>, centre: Point3<f64>, range_m: f64) -> [TangentPlane; 2] {
-    let f = p[(0, 0)];
-    // A pixel on the band's axis near the image centre gives the inward direction.
-    let (nx, ny) = band.axis.normal();
-    let (cx, cy) = (p[(0, 2)], p[(1, 2)]);
-    let along = band.axis.distance(cx, cy);
-    let (ax, ay) = (cx - along * nx, cy - along * ny);
-    let inward = Vector3::new((ax - cx) / f, (ay - cy) / p[(1, 1)], 1.0);
-    [&s.a, &s.b].map(|e| {
-        let l = e.line.homogeneous();
-        let pl = p.transpose() * nalgebra::Vector3::new(l[0], l[1], l[2]);
-        let n = pl.xyz().norm().max(1e-12);
-        // Weights use the random scatter only: inflating a weak edge lets the points' curvature
-        // (biased by window foreshortening near the limbs) pull the radius; the systematic part
-        // enters the reported uncertainty instead.
-        let sigma_px = e.rms_px.max(0.02) / (e.points.len().max(1) as f64).sqrt();
-        TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f, centre }
-    })
-}
-
-/// One hypothesis about where the conductor is, measured.
-struct Attempt {
-    bands: (Band, Band),
-    sil_l: Silhouette,
-    sil_r: Silhouette,
-    texture: Vec<RectMatch>,
-    fit: CylinderFit,
-    stations: usize,
-}
-
-/// Edges, texture and cylinder for one pair of located bands; an invalid measurement when the
-/// hypothesis does not hold up.
-#[allow(clippy::too_many_arguments)]
-fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Result<Attempt, Measurement> {
-    let t1 = Instant::now();
-    let ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
-    let edges_failed = |stations: usize| Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) };
-    let sil_l = find_edges(gl, &band_l, &ep).map_err(|_| edges_failed(0))?;
-    let sil_r = find_edges(gr, &band_r, &ep).map_err(|_| edges_failed(0))?;
-    // A silhouette seen at too few stations (the background matches the ice there) gives no
-    // plane; one camera's two silhouettes and the points still fix the cylinder.
-    let enough = |e: &super::edges::EdgeFit| e.points.len() >= cfg.min_stations;
-    let stations = sil_l.a.points.len().max(sil_r.a.points.len()).min(sil_l.b.points.len().max(sil_r.b.points.len()));
-    let left_pair = enough(&sil_l.a) && enough(&sil_l.b);
-    let right_pair = enough(&sil_r.a) && enough(&sil_r.b);
-    details.timings_ms.push(("edges", t1.elapsed().as_secs_f64() * 1e3));
-    if stations < cfg.min_stations || !(left_pair || right_pair) {
-        return Err(edges_failed(stations));
-    }
-    let t2 = Instant::now();
-    let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
-    let refined = Band::from_edges(sil_l.a.line, sil_l.b.line.aligned_to(&sil_l.a.line));
-    let texture = correlate(gl, gr, &refined, rect.is_vertical(), d_min, d_max, &TextureParams::default());
-    let mut points: Vec<Point3<f64>> = texture.iter().filter_map(|(m, _)| rect.triangulate_rectified((m[0], m[1]), (m[2], m[3]))).collect();
-    for m in extra {
-        if refined.axis.distance(m[0], m[1]).abs() < 0.8 * refined.half_width_px {
-            points.extend(rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])));
-        }
-    }
-    let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &texture);
-    details.timings_ms.push(("texture", t2.elapsed().as_secs_f64() * 1e3));
-    if outside.0 > 0.7 || outside.1 > 0.7 {
-        // More conductor beyond a "silhouette": this band is only part of the conductor.
-        return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
-    }
-    let t3 = Instant::now();
-    let centre_r = rect.right_centre_rectified();
-    let solve = |range: f64| {
-        let l = planes_of(&sil_l, &band_l, rect.p1(), Point3::origin(), range);
-        let r = planes_of(&sil_r, &band_r, rect.p2(), centre_r, range);
-        let (first, second, second_edges) = if left_pair { (l, r, [&sil_r.a, &sil_r.b]) } else { (r, l, [&sil_l.a, &sil_l.b]) };
-        let mut planes = first.to_vec();
-        planes.extend(second.iter().zip(second_edges).filter(|(_, e)| enough(e)).map(|(p, _)| *p));
-        cylinder::fit(&planes, &points, cfg.min_points)
-    };
-    let fit = solve(1.0).and_then(|f| solve(f.axis_point.coords.norm()));
-    details.timings_ms.push(("fit", t3.elapsed().as_secs_f64() * 1e3));
-    match fit {
-        Ok(fit) => Ok(Attempt { bands: (band_l, band_r), sil_l, sil_r, texture, fit, stations }),
-        Err(FitFailure::TooFewPoints) | Err(FitFailure::Degenerate) if points.len() < cfg.min_points => Err(Measurement { stations_used: stations as u32, matches_used: points.len() as u32, ..Measurement::invalid(Reason::TooFewMatches) }),
-        Err(_) => Err(edges_failed(stations)),
-    }
-}
-
-/// Measures the conductor on a rectified pair. Never fails: a problem gives an invalid
-/// measurement with its reason (and whatever was found, in `Details`).
-pub fn measure_rectified(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, extra_matches: &[[f64; 4]], cfg: &MeasureConfig) -> (Measurement, Details) {
-    let mut details = Details::default();
-    let m = match measure_inner(ws, rect, left, right, extra_matches, cfg, &mut details) {
+/// Measures the conductor on a rectified pair, writing what it found into `details` (cleared
+/// first, its buffers reused). Never fails: a problem gives an invalid measurement with its reason
+/// (and whatever was found, in `details`). Allocates no Rust heap memory once `ws` and `details`
+/// have seen a few pairs of this size.
+pub fn measure_rectified(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, extra_matches: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Measurement {
+    details.clear();
+    match measure_inner(ws, rect, left, right, extra_matches, cfg, details) {
         Ok(m) => m,
         Err(MeasureError::ConductorNotFound) => Measurement::invalid(Reason::ConductorNotFound),
         Err(MeasureError::EdgesNotFound { .. }) => Measurement::invalid(Reason::EdgesNotFound),
         Err(MeasureError::Input(_)) => Measurement::invalid(Reason::CalibrationMismatch),
         Err(MeasureError::OpenCv(_)) => Measurement::invalid(Reason::EdgesNotFound),
-    };
-    (m, details)
+    }
 }
 
 fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, extra: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Result<Measurement, MeasureError> {
@@ -213,45 +96,44 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
     let t0 = Instant::now();
     let raw_mean = |m: &Mat| -> Result<f64, MeasureError> { Ok(opencv::core::mean(m, &opencv::core::no_array())?.iter().take(m.channels().max(1) as usize).sum::<f64>() / m.channels().max(1) as f64) };
     let mean = raw_mean(left)?;
-    grey(left, &mut ws.grey_l, &mut ws.small)?;
-    grey(right, &mut ws.grey_r, &mut ws.small)?;
+    grey(left, &mut ws.grey_l, &mut ws.locator.small)?;
+    grey(right, &mut ws.grey_r, &mut ws.locator.small)?;
     if mean < cfg.min_mean_grey {
         return Ok(Measurement::invalid(Reason::TooDark));
     }
-    let bands_l = locate(&ws.grey_l, cfg.locate_width_px, &mut ws.small, &mut ws.edges)?;
-    let bands_r = locate(&ws.grey_r, cfg.locate_width_px, &mut ws.small, &mut ws.edges)?;
-    details.timings_ms.push(("locate", t0.elapsed().as_secs_f64() * 1e3));
+    let (mut bands_l, mut bands_r) = (Hypotheses::new(), Hypotheses::new());
+    ws.locator.locate(&ws.grey_l, cfg.locate_width_px, &mut bands_l)?;
+    ws.locator.locate(&ws.grey_r, cfg.locate_width_px, &mut bands_r)?;
+    details.timings.locate_ms = t0.elapsed().as_secs_f64() * 1e3;
     let (gl, gr) = (Gray::of(&ws.grey_l)?, Gray::of(&ws.grey_r)?);
     // Each locator hypothesis is measured. A band that reaches into the background correlates
     // it and scatters the surface points; a band that covers only part of the conductor (one
     // silhouette and a shading boundary) fits tightly but narrower. So: of the hypotheses whose
     // points fit within twice the tightest scatter, the widest cylinder wins.
-    let mut attempts: Vec<Attempt> = Vec::new();
+    let n = bands_l.len().max(bands_r.len());
     let mut failure: Option<Measurement> = None;
-    for i in 0..bands_l.len().max(bands_r.len()) {
+    for (i, slot) in ws.attempts.iter_mut().enumerate().take(n) {
         let (bl, br) = (bands_l[i.min(bands_l.len() - 1)], bands_r[i.min(bands_r.len() - 1)]);
-        match attempt(&gl, &gr, bl, br, rect, extra, cfg, details) {
-            Ok(a) => attempts.push(a),
-            Err(m) => {
-                failure.get_or_insert(m);
-            }
+        if let Err(m) = attempt(&gl, &gr, bl, br, rect, extra, cfg, &mut ws.scratch, slot, &mut details.timings) {
+            failure.get_or_insert(m);
         }
     }
-    let tightest = attempts.iter().map(|a| a.fit.point_sigma_m).fold(f64::INFINITY, f64::min);
-    let best = attempts.into_iter().filter(|a| a.fit.point_sigma_m <= 2.0 * tightest).max_by(|a, b| a.fit.radius_m.total_cmp(&b.fit.radius_m));
-    let Some(Attempt { bands, sil_l, sil_r, texture, fit, stations }) = best else {
+    let fits = || ws.attempts[..n].iter().enumerate().filter_map(|(i, a)| a.fit.map(|f| (i, f)));
+    let tightest = fits().map(|(_, f)| f.point_sigma_m).fold(f64::INFINITY, f64::min);
+    let best = fits().filter(|(_, f)| f.point_sigma_m <= 2.0 * tightest).max_by(|a, b| a.1.radius_m.total_cmp(&b.1.radius_m));
+    let Some((best, fit)) = best else {
         return Ok(failure.unwrap_or_else(|| Measurement::invalid(Reason::ConductorNotFound)));
     };
-    details.bands = Some(bands);
-    details.silhouettes = Some((sil_l.clone(), sil_r.clone()));
-    details.texture = texture;
-    details.fit = Some(CylinderFitSummary { fit });
+    let chosen = &mut ws.attempts[best];
+    let stations = chosen.stations;
     let distance_m = fit.axis_point.coords.norm();
     let diameter_mm = 2.0 * fit.radius_m * 1000.0;
     // Systematic edge terms (px) of both cameras' two edges, as a diameter at the fitted range;
     // no edge is trusted to better than EDGE_FLOOR_PX.
     let sys = |e: &super::edges::EdgeFit| e.systematic_px.max(EDGE_FLOOR_PX);
+    let (sil_l, sil_r) = (&chosen.sil_l, &chosen.sil_r);
     let sys_px = 0.5 * (sys(&sil_l.a).hypot(sys(&sil_l.b)) + sys(&sil_r.a).hypot(sys(&sil_r.b)));
+    details.keep(chosen);
     let sys_mm = sys_px * distance_m / rect.focal_px() * 1000.0;
     let sigma_mm = (2.0 * fit.radius_sigma_m * 1000.0).hypot(sys_mm);
     let t = radial_thickness_mm(diameter_mm, cfg.bare_diameter_mm);

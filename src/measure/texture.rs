@@ -35,10 +35,24 @@ impl Default for TextureParams {
 /// A rectified match: left (x, y), right (x, y), correlation peak.
 pub type RectMatch = ([f64; 4], f64);
 
+#[derive(Default)]
 struct Window {
     vals: Vec<f64>,
     mean: f64,
     norm: f64,
+}
+
+/// Buffers of [`correlate`] and [`outside_agreement`], reused from one band to the next.
+#[derive(Default)]
+pub struct TextureScratch {
+    grid: Vec<(i64, i64, f64)>,
+    lw: Window,
+    rw: Window,
+    scores: Vec<f64>,
+    coarse: Vec<(f64, f64)>,
+    ds: Vec<f64>,
+    keep: Vec<(f64, f64)>,
+    pts: Vec<(f64, f64)>,
 }
 
 fn window(img: &Gray, x: i64, y: i64, h: i32, out: &mut Window) -> bool {
@@ -85,8 +99,11 @@ fn search(left: &Window, right: &Gray, x: i64, y: i64, h: i32, lo: i64, hi: i64,
 }
 
 /// Matches the ice texture inside the left band against the right image, for disparities in
-/// `[d_min, d_max]` (px). Returns rectified matches.
-pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: f64, d_max: f64, p: &TextureParams) -> Vec<RectMatch> {
+/// `[d_min, d_max]` (px). Writes the rectified matches into `out`.
+#[allow(clippy::too_many_arguments)]
+pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: f64, d_max: f64, p: &TextureParams, scratch: &mut TextureScratch, out: &mut Vec<RectMatch>) {
+    out.clear();
+    let TextureScratch { grid, lw, rw, scores, coarse, ds, keep, .. } = scratch;
     let h = (band.half_width_px * 0.35).floor().clamp(2.0, p.max_half_window as f64) as i32;
     let max_off = (band.half_width_px * p.band_fraction - h as f64).max(0.0);
     let (nx, ny) = band.axis.normal();
@@ -94,7 +111,7 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
     let diag = ((left.width.pow(2) + left.height.pow(2)) as f64).sqrt();
     // Grid points inside the band.
-    let mut grid = Vec::new();
+    grid.clear();
     let mut s = -diag;
     while s < diag {
         let mut o = -max_off;
@@ -107,16 +124,13 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
         }
         s += p.step_along_px;
     }
-    let mut lw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
-    let mut rw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
-    let mut scores = Vec::new();
     // Coarse pass: full range on a subset, to fit disparity = α + β·s along the axis.
     let (lo, hi) = (d_min.floor().max(1.0) as i64, d_max.ceil() as i64);
-    let mut coarse = Vec::new();
+    coarse.clear();
     let stride = (grid.len() / 60).max(1);
     for &(x, y, s) in grid.iter().step_by(stride) {
-        if window(left, x, y, h + 2, &mut lw) && lw.norm / ((lw.vals.len() as f64).sqrt()) >= p.min_texture {
-            if let Some((d, score)) = search(&lw, right, x, y, h + 2, lo, hi, vertical, &mut rw, &mut scores) {
+        if window(left, x, y, h + 2, lw) && lw.norm / ((lw.vals.len() as f64).sqrt()) >= p.min_texture {
+            if let Some((d, score)) = search(lw, right, x, y, h + 2, lo, hi, vertical, rw, scores) {
                 // The larger coarse window tolerates a lower peak; the line fit rejects strays.
                 if score >= p.min_zncc - 0.1 {
                     coarse.push((s, d));
@@ -124,10 +138,9 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
             }
         }
     }
-    let Some((alpha, beta)) = robust_line(&coarse) else { return Vec::new() };
-    let mut out = Vec::with_capacity(grid.len());
-    for &(x, y, s) in &grid {
-        if !window(left, x, y, h, &mut lw) || lw.norm / ((lw.vals.len() as f64).sqrt()) < p.min_texture {
+    let Some((alpha, beta)) = robust_line(coarse, ds, keep) else { return };
+    for &(x, y, s) in grid.iter() {
+        if !window(left, x, y, h, lw) || lw.norm / ((lw.vals.len() as f64).sqrt()) < p.min_texture {
             continue;
         }
         let model = alpha + beta * s;
@@ -135,25 +148,27 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
         if fhi - flo < 2 {
             continue;
         }
-        if let Some((d, score)) = search(&lw, right, x, y, h, flo, fhi, vertical, &mut rw, &mut scores) {
+        if let Some((d, score)) = search(lw, right, x, y, h, flo, fhi, vertical, rw, scores) {
             if score >= p.min_zncc {
                 let (xr, yr) = if vertical { (x as f64, y as f64 - d) } else { (x as f64 - d, y as f64) };
                 out.push(([x as f64, y as f64, xr, yr], score));
             }
         }
     }
-    out
 }
 
-/// Least-squares line d = α + β s after discarding points far from the median (needs ≥ 5).
-fn robust_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+/// Least-squares line d = α + β s after discarding points far from the median (needs ≥ 5);
+/// `ds` and `keep` are scratch space.
+fn robust_line(pts: &[(f64, f64)], ds: &mut Vec<f64>, keep: &mut Vec<(f64, f64)>) -> Option<(f64, f64)> {
     if pts.len() < 5 {
         return None;
     }
-    let mut ds: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    ds.clear();
+    ds.extend(pts.iter().map(|p| p.1));
     ds.sort_by(|a, b| a.total_cmp(b));
     let med = ds[ds.len() / 2];
-    let mut keep: Vec<(f64, f64)> = pts.iter().copied().filter(|p| (p.1 - med).abs() < 0.35 * med.abs().max(10.0)).collect();
+    keep.clear();
+    keep.extend(pts.iter().copied().filter(|p| (p.1 - med).abs() < 0.35 * med.abs().max(10.0)));
     for _ in 0..3 {
         if keep.len() < 3 {
             return None;
@@ -176,18 +191,17 @@ fn robust_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
 /// right image at the conductor's own disparity. Beyond a true silhouette lies background at
 /// another range, so few do; beyond a shading boundary taken for a silhouette lies more
 /// conductor, so most do. Disparity along the band is the line fitted to `matches`.
-pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool, matches: &[RectMatch]) -> (f64, f64) {
+pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool, matches: &[RectMatch], scratch: &mut TextureScratch) -> (f64, f64) {
+    let TextureScratch { lw, rw, scores, pts, .. } = scratch;
     // d = α + β·x (or y when vertical) from the texture matches.
-    let pts: Vec<(f64, f64)> = matches.iter().map(|(m, _)| if vertical { (m[1], m[1] - m[3]) } else { (m[0], m[0] - m[2]) }).collect();
-    let Some((alpha, beta)) = least_squares(&pts) else { return (0.0, 0.0) };
+    pts.clear();
+    pts.extend(matches.iter().map(|(m, _)| if vertical { (m[1], m[1] - m[3]) } else { (m[0], m[0] - m[2]) }));
+    let Some((alpha, beta)) = least_squares(pts) else { return (0.0, 0.0) };
     let h = 2;
     let (nx, ny) = band.axis.normal();
     let (tx, ty) = band.axis.direction();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
     let diag = ((left.width.pow(2) + left.height.pow(2)) as f64).sqrt();
-    let mut lw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
-    let mut rw = Window { vals: Vec::new(), mean: 0.0, norm: 0.0 };
-    let mut scores = Vec::new();
     let mut frac = [0.0; 2];
     for (side, edge, dir) in [(0, &band.edge_a, -1.0), (1, &band.edge_b, 1.0)] {
         let (mut agree, mut total) = (0usize, 0usize);
@@ -197,13 +211,13 @@ pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool,
             s += 8.0;
             let off = -edge.distance(cx, cy) + dir * (h as f64 + 2.5);
             let (x, y) = ((cx + off * nx).round() as i64, (cy + off * ny).round() as i64);
-            if !window(left, x, y, h, &mut lw) || lw.norm / (lw.vals.len() as f64).sqrt() < 4.0 {
+            if !window(left, x, y, h, lw) || lw.norm / (lw.vals.len() as f64).sqrt() < 4.0 {
                 continue;
             }
             let d = alpha + beta * if vertical { y as f64 } else { x as f64 };
             let (lo, hi) = (d.round() as i64 - 3, d.round() as i64 + 3);
             total += 1;
-            if search(&lw, right, x, y, h, lo, hi, vertical, &mut rw, &mut scores).is_some_and(|(_, sc)| sc >= 0.8) {
+            if search(lw, right, x, y, h, lo, hi, vertical, rw, scores).is_some_and(|(_, sc)| sc >= 0.8) {
                 agree += 1;
             }
         }

@@ -1,0 +1,126 @@
+//! One locator hypothesis measured: silhouette edges, texture, tangent planes and the cylinder,
+//! written into a reused slot.
+
+use super::cylinder::{self, CylinderFit, FitFailure, FitScratch, TangentPlane};
+use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette};
+use super::locate::{Band, Gray};
+use super::run::MeasureConfig;
+use super::texture::{correlate, outside_agreement, RectMatch, TextureParams, TextureScratch};
+use super::workspace::Timings;
+use super::{Measurement, Reason};
+use crate::stereo::Rectifier;
+use nalgebra::{Matrix3x4, Point3, Vector3, Vector4};
+use std::time::Instant;
+
+/// One hypothesis about where the conductor is, measured; `fit` is `None` when it did not hold
+/// up. The slot's lists are reused by the next measurement.
+#[derive(Default)]
+pub(super) struct Attempt {
+    pub bands: (Band, Band),
+    pub sil_l: Silhouette,
+    pub sil_r: Silhouette,
+    pub texture: Vec<RectMatch>,
+    pub fit: Option<CylinderFit>,
+    pub stations: usize,
+}
+
+/// Buffers shared by the hypotheses: edge, texture and fit scratch, and the surface points.
+#[derive(Default)]
+pub(super) struct Scratch {
+    edges: EdgeScratch,
+    texture: TextureScratch,
+    fit: FitScratch,
+    points: Vec<Point3<f64>>,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// The tangent planes of one camera's silhouette, in the rectified left frame.
+fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64>, range_m: f64) -> [TangentPlane; 2] {
+    let f = p[(0, 0)];
+    // A pixel on the band's axis near the image centre gives the inward direction.
+    let (nx, ny) = band.axis.normal();
+    let (cx, cy) = (p[(0, 2)], p[(1, 2)]);
+    let along = band.axis.distance(cx, cy);
+    let (ax, ay) = (cx - along * nx, cy - along * ny);
+    let inward = Vector3::new((ax - cx) / f, (ay - cy) / p[(1, 1)], 1.0);
+    [&s.a, &s.b].map(|e| {
+        let l = e.line.homogeneous();
+        let pl = p.transpose() * Vector3::new(l[0], l[1], l[2]);
+        let n = pl.xyz().norm().max(1e-12);
+        // Weights use the random scatter only: inflating a weak edge lets the points' curvature
+        // (biased by window foreshortening near the limbs) pull the radius; the systematic part
+        // enters the reported uncertainty instead.
+        let sigma_px = e.rms_px.max(0.02) / (e.points.len().max(1) as f64).sqrt();
+        TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f, centre }
+    })
+}
+
+/// Edges, texture and cylinder for one pair of located bands, into `a`; an invalid measurement
+/// when the hypothesis does not hold up (then `a.fit` is `None`).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<(), Measurement> {
+    a.fit = None;
+    let t1 = Instant::now();
+    let ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
+    let edges_failed = |stations: usize| Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) };
+    find_edges(gl, &band_l, &ep, &mut s.edges, &mut a.sil_l).map_err(|_| edges_failed(0))?;
+    find_edges(gr, &band_r, &ep, &mut s.edges, &mut a.sil_r).map_err(|_| edges_failed(0))?;
+    let (sil_l, sil_r) = (&a.sil_l, &a.sil_r);
+    // A silhouette seen at too few stations (the background matches the ice there) gives no
+    // plane; one camera's two silhouettes and the points still fix the cylinder.
+    let enough = |e: &EdgeFit| e.points.len() >= cfg.min_stations;
+    let stations = sil_l.a.points.len().max(sil_r.a.points.len()).min(sil_l.b.points.len().max(sil_r.b.points.len()));
+    let left_pair = enough(&sil_l.a) && enough(&sil_l.b);
+    let right_pair = enough(&sil_r.a) && enough(&sil_r.b);
+    times.edges_ms += ms(t1);
+    if stations < cfg.min_stations || !(left_pair || right_pair) {
+        return Err(edges_failed(stations));
+    }
+    let t2 = Instant::now();
+    let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
+    let refined = Band::from_edges(sil_l.a.line, sil_l.b.line.aligned_to(&sil_l.a.line));
+    correlate(gl, gr, &refined, rect.is_vertical(), d_min, d_max, &TextureParams::default(), &mut s.texture, &mut a.texture);
+    let points = &mut s.points;
+    points.clear();
+    points.extend(a.texture.iter().filter_map(|(m, _)| rect.triangulate_rectified((m[0], m[1]), (m[2], m[3]))));
+    for m in extra {
+        if refined.axis.distance(m[0], m[1]).abs() < 0.8 * refined.half_width_px {
+            points.extend(rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])));
+        }
+    }
+    let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &a.texture, &mut s.texture);
+    times.texture_ms += ms(t2);
+    if outside.0 > 0.7 || outside.1 > 0.7 {
+        // More conductor beyond a "silhouette": this band is only part of the conductor.
+        return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
+    }
+    let t3 = Instant::now();
+    let centre_r = rect.right_centre_rectified();
+    let (points, fit_scratch) = (&s.points, &mut s.fit);
+    let mut solve = |range: f64| {
+        let l = planes_of(sil_l, &band_l, rect.p1(), Point3::origin(), range);
+        let r = planes_of(sil_r, &band_r, rect.p2(), centre_r, range);
+        let (first, second, second_edges) = if left_pair { (l, r, [&sil_r.a, &sil_r.b]) } else { (r, l, [&sil_l.a, &sil_l.b]) };
+        // The first camera's two planes, then those of the second camera's edges seen enough.
+        let mut planes = [first[0], first[1], first[0], first[1]];
+        let mut n = 2;
+        for (p, _) in second.iter().zip(second_edges).filter(|(_, e)| enough(e)) {
+            planes[n] = *p;
+            n += 1;
+        }
+        cylinder::fit(&planes[..n], points, cfg.min_points, fit_scratch)
+    };
+    let fit = solve(1.0).and_then(|f| solve(f.axis_point.coords.norm()));
+    times.fit_ms += ms(t3);
+    match fit {
+        Ok(fit) => {
+            (a.bands, a.fit, a.stations) = ((band_l, band_r), Some(fit), stations);
+            Ok(())
+        }
+        Err(FitFailure::TooFewPoints) | Err(FitFailure::Degenerate) if points.len() < cfg.min_points => Err(Measurement { stations_used: stations as u32, matches_used: points.len() as u32, ..Measurement::invalid(Reason::TooFewMatches) }),
+        Err(_) => Err(edges_failed(stations)),
+    }
+}
