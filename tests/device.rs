@@ -203,16 +203,33 @@ fn camera_lost_for_ten_intervals_is_a_fault_then_clears() {
     assert!(reports[first_fault..].iter().any(|r| !r.1 && r.2 == Quality::Ok), "measuring again");
 }
 
-/// Heap allocations per measurement in steady state, counted on the loop's own thread. The
-/// loop's path (capture, rectify, alarm, snapshot) allocates nothing; the annotation a handful
-/// (7 measured: the `opencv` crate copies each `&str` argument, three text lines and the ".png"
-/// extension, into a C string); `measure_rectified` a fixed number per pair (its internal vectors:
-/// see the issue-6 report), checked here to be constant from one measurement to the next.
+/// Rust heap allocations of each of `runs` calls of `f` after `warm_up` calls.
+fn steady(warm_up: usize, runs: usize, mut f: impl FnMut()) -> Vec<u64> {
+    for _ in 0..warm_up {
+        f();
+    }
+    (0..runs).map(|_| allocations(&mut f)).collect()
+}
+
+/// Rust heap allocations per measurement in steady state (same-size pairs, after a warm-up),
+/// counted on the loop's own thread: none for the loop's path (capture, rectify, measure, alarm,
+/// snapshot), none for `measure_rectified` alone; the annotation a handful (7 measured: the
+/// `opencv` crate copies each `&str` argument, three text lines and the ".png" extension, into a C
+/// string).
+///
+/// What the counter cannot see is OpenCV's C++ heap. Output `Mat`s and `std::vector`s kept in the
+/// workspaces are reused when size and type match, so no image buffer is allocated again; inside
+/// the calls OpenCV allocates and frees temporaries. Measured with heaptrack on this 320×240 pair
+/// (55 measurements against 5): about 390 C++ allocations per measurement — some 340 in Canny (its
+/// per-stripe Sobel buffers and edge-tracking stacks, partly on OpenCV's worker threads), about 25
+/// in HoughLines, about 25 the `opencv` crate's `_InputArray`/`_OutputArray` argument wrappers —
+/// none outliving its call: peak heap and bytes still held at exit were the same after 5 and after
+/// 55 measurements. The soak tests below show resident memory flat over hundreds of cycles.
 #[test]
 fn steady_state_allocations_per_measurement() {
     let dir = small_scenes("device-alloc");
     let pair = dir.join("b");
-    let mut counts = Vec::new();
+    let mut annotation = 0;
     for annotate in [false, true] {
         let mut cfg = config(true, 1.0, &dir);
         cfg.settings_path = None;
@@ -223,28 +240,66 @@ fn steady_state_allocations_per_measurement() {
         let (tx, rx) = tokio::sync::watch::channel(RegisterSnapshot::empty());
         let mut engine = Engine::new(cfg, opened.source, calibs, tx, store.subscribe()).expect("engine");
         let mut noop = |_: &Report| {};
-        for _ in 0..10 {
+        let cycle = steady(10, 5, || {
             engine.measure_once(&mut noop);
-        }
-        let per: Vec<u64> = (0..5).map(|_| allocations(|| { engine.measure_once(&mut noop); })).collect();
+        });
+        eprintln!("annotate {annotate}: engine cycle {cycle:?} Rust heap allocations");
         assert!(engine.last().is_some_and(|m| m.quality == Quality::Ok), "the steady state measures");
         assert_eq!(rx.borrow().input[usize::from(map::MEASUREMENT_COUNT.address) + 1], 15, "published every measurement");
-        // The measurement alone on the same rectified pair.
+        if annotate {
+            assert!(cycle.iter().all(|&n| n == cycle[0]), "annotation: a fixed count per cycle, got {cycle:?}");
+            annotation = cycle[0];
+        } else {
+            assert!(cycle.iter().all(|&n| n == 0), "capture, rectify, measure, alarm and snapshot must not allocate: {cycle:?} per cycle");
+        }
+        // The measurement alone on the same rectified pair, with its own workspace and details.
         let ws = engine.workspace();
         let (l, r) = (ws.rect_l.clone(), ws.rect_r.clone());
         let rect = icesight::stereo::Rectifier::new(&icesight::calib::StereoCalib::load(&pair.join("calib.yml")).expect("calib"), 320, 240).expect("rect");
         let (mut mws, mut details) = (icesight::measure::Workspace::default(), icesight::measure::Details::default());
         let cfgm = icesight::measure::MeasureConfig::default();
-        for _ in 0..3 {
-            let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm, &mut details);
-        }
-        let measure: Vec<u64> = (0..3).map(|_| allocations(|| { let _ = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm, &mut details); })).collect();
-        eprintln!("annotate {annotate}: cycle {per:?}, measure_rectified alone {measure:?} Rust heap allocations");
-        assert!(per.iter().all(|&n| n == per[0]) && measure.iter().all(|&n| n == measure[0]), "a fixed count per measurement, no growth");
-        counts.push(per[0] - measure[0]);
+        let mut quality = Quality::Invalid;
+        let measure = steady(3, 3, || {
+            quality = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm, &mut details).quality;
+        });
+        eprintln!("measure_rectified alone {measure:?} Rust heap allocations");
+        assert_eq!(quality, Quality::Ok, "measure_rectified measures");
+        assert!(details.silhouettes.is_some() && !details.texture.is_empty(), "details filled");
+        assert!(measure.iter().all(|&n| n == 0), "measure_rectified must not allocate in steady state: {measure:?} per pair");
     }
-    assert_eq!(counts[0], 0, "capture, rectify, alarm and snapshot allocate nothing");
-    assert!(counts[1] <= 8, "annotation: a few C strings per image, got {}", counts[1]);
+    assert!(annotation <= 8, "annotation: a few C strings per image, got {annotation}");
+}
+
+/// Rust heap allocations of the `icesight` key-point pipeline in steady state: none, with the
+/// pipeline rectifying a raw pair (calibrated geometry) and on an already-rectified pair, reusing
+/// one `MatchResult`. OpenCV's C++ heap is not seen here: measured with heaptrack on this
+/// 1280×960 pair (53 runs against 3), about 17 600 C++ allocations per run — SIFT's detection and
+/// description some 7 000, and the `opencv` crate's accessors some 8 000 (each `Mat::at_row`
+/// bounds check builds a `MatSize`, each key point read from a `Vector<KeyPoint>` is a boxed copy)
+/// — all freed within the run: peak heap and bytes still held at exit did not change.
+#[test]
+fn steady_state_allocations_per_pipeline_run() {
+    use icesight::pipeline::{Geometry, MatchResult, Method, Pipeline};
+    use opencv::prelude::*;
+    let pair = crate::common::fixtures().join("lab-2-raw-dim");
+    let read = |f: &str| opencv::imgcodecs::imread(pair.join(f), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+    let (left, right) = (read("left.png"), read("right.png"));
+    let calib = icesight::calib::StereoCalib::load(&pair.join("calib.yml")).expect("calib");
+    let rect = icesight::stereo::Rectifier::new(&calib, left.cols() as u32, left.rows() as u32).expect("rect");
+    let (mut rl, mut rr) = (opencv::core::Mat::default(), opencv::core::Mat::default());
+    rect.remap_pair(&left, &right, &mut rl, &mut rr).expect("remap");
+    let (lo, hi) = rect.disparity_range_px(0.3, 200.0);
+    let rectified = Geometry::Rectified { disparity_px: (lo.min(hi), lo.max(hi)), vertical: rect.is_vertical() };
+    let mut pipe = Pipeline::for_method(Method::Icesight).expect("pipeline");
+    let mut out = MatchResult::default();
+    for (name, (l, r), geom) in [("calibrated", (&left, &right), Geometry::Calibrated(&rect)), ("rectified", (&rl, &rr), rectified)] {
+        let counts = steady(3, 3, || {
+            pipe.run_into(l, r, &geom, &mut out).expect("pipeline runs");
+        });
+        eprintln!("{name}: Pipeline::run_into {counts:?} Rust heap allocations, {} of {} matches kept", out.kept_count(), out.matches.len());
+        assert!(out.kept_count() > 50, "{name}: the pipeline matches ({} kept)", out.kept_count());
+        assert!(counts.iter().all(|&n| n == 0), "{name}: Pipeline::run_into must not allocate in steady state: {counts:?} per pair");
+    }
 }
 
 fn soak(measurements: &str) {
@@ -291,3 +346,5 @@ fn readme_main_command_prints_measurements_and_served_registers() {
     assert!(text.contains("read back over TCP") && text.contains("diameter_mm_f32"), "registers served and read back");
     assert!(!text.contains("NaN"), "never a made-up number");
 }
+
+

@@ -113,3 +113,42 @@ fn shared_scenes_from_another_renderer_measure_or_say_why_not() {
     assert!(ok >= 3, "only {ok} of 4 shared scenes measured");
 }
 
+/// Issue 6: the workspace and details are reused from one measurement to the next; a reused pair
+/// gives exactly the answer of fresh ones, whatever was measured before (other scenes, an
+/// invalid one, one or two locator hypotheses).
+#[test]
+fn a_reused_workspace_gives_the_answers_of_fresh_ones() {
+    let half = |c: &mut SceneConfig| { c.width = 640; c.height = 480; c.focal_px /= 2.0; };
+    let configs = [lab(1, half), lab(3, |c| { half(c); c.random_pose = true; }), lab(7, |c| { half(c); c.raw = true; c.random_pose = true; }), lab(8, |c| { half(c); c.vertical_baseline = true; })];
+    let mut pairs = Vec::new();
+    for cfg in &configs {
+        let scene = synth::render(cfg).expect("render");
+        let rect = Rectifier::new(&scene.calib, cfg.width, cfg.height).expect("rectifier");
+        let (mut l, mut r) = (Mat::default(), Mat::default());
+        rect.remap_pair(&scene.left, &scene.right, &mut l, &mut r).expect("remap");
+        pairs.push((rect, l, r));
+    }
+    // A full-size fixture whose second hypothesis wins, and a sky without a conductor.
+    let dir = crate::common::fixtures().join("lab-2-raw-dim");
+    let read = |f: &str| opencv::imgcodecs::imread(dir.join(f), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+    let rect = Rectifier::new(&icesight::calib::StereoCalib::load(&dir.join("calib.yml")).expect("calib"), 1280, 960).expect("rectifier");
+    let (mut l, mut r) = (Mat::default(), Mat::default());
+    rect.remap_pair(&read("left.png"), &read("right.png"), &mut l, &mut r).expect("remap");
+    pairs.push((rect, l, r));
+    let sky = Mat::new_rows_cols_with_default(480, 640, opencv::core::CV_8UC3, opencv::core::Scalar::all(235.0)).unwrap();
+    let (mut ws, mut details) = (Workspace::default(), Details::default());
+    let cfg = MeasureConfig::default();
+    const SKY: usize = 5;
+    for (k, i) in [0, 4, 1, SKY, 2, 4, 3, 0, 2, SKY, 1, 3, 4].into_iter().enumerate() {
+        let (rect, l, r) = &pairs[if i == SKY { 0 } else { i }];
+        let (l, r) = if i == SKY { (&sky, &sky) } else { (l, r) };
+        let reused = measure_rectified(&mut ws, rect, l, r, &[], &cfg, &mut details);
+        let mut fresh_details = Details::default();
+        let fresh = measure_rectified(&mut Workspace::default(), rect, l, r, &[], &cfg, &mut fresh_details);
+        eprintln!("measurement {k} (pair {i}): {:?} ({:?}), D {:.3} mm", reused.quality, reused.reason, reused.diameter_mm);
+        // Debug text compares the numbers bit for bit, NaN included.
+        assert_eq!(format!("{reused:?}"), format!("{fresh:?}"), "measurement {k} (pair {i})");
+        assert_eq!((details.bands, &details.silhouettes, &details.texture), (fresh_details.bands, &fresh_details.silhouettes, &fresh_details.texture), "details of measurement {k} (pair {i})");
+        assert_eq!(details.fit.map(|f| format!("{:?}", f.fit)), fresh_details.fit.map(|f| format!("{:?}", f.fit)), "fit of measurement {k} (pair {i})");
+    }
+}
