@@ -41,6 +41,8 @@ pub struct Chain {
 
 impl Chain {
     /// A chain running `pipeline` (`None`: the measurement alone, on its own correlation).
+    /// Without a `method` label the pipeline is taken to be an epipolar one (a board's
+    /// `[pipeline]`, derived from the `icesight` preset) and runs on the rectified pair.
     pub fn new(pipeline: Option<PipelineConfig>, method: Option<Method>) -> Result<Chain, PipelineError> {
         let pipeline = match pipeline {
             Some(cfg) => {
@@ -95,7 +97,7 @@ impl Chain {
             let [l, r] = &mut self.rect;
             if let Err(e) = rect.remap_pair(left, right, l, r) {
                 tracing::warn!("rectification: {e}");
-                self.details = Details::default();
+                self.details.clear();
                 self.timings.total_ms = crate::pipeline::ms_since(t0);
                 return Measurement::invalid(Reason::CalibrationMismatch);
             }
@@ -106,8 +108,7 @@ impl Chain {
             (Some(p), true) => p.rectified(),
             _ => (&self.rect[0], &self.rect[1]),
         };
-        let (m, details) = measure_rectified(&mut self.measure, rect, rl, rr, &self.kept, cfg);
-        self.details = details;
+        let m = measure_rectified(&mut self.measure, rect, rl, rr, &self.kept, cfg, &mut self.details);
         self.timings.measure_ms = crate::pipeline::ms_since(t);
         self.timings.total_ms = crate::pipeline::ms_since(t0);
         m

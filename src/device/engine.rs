@@ -1,11 +1,11 @@
-//! One measurement cycle of the loop (capture → rectify → measure → alarm → snapshot), camera
+//! One measurement cycle of the loop (capture → rectify → pipeline → measure → alarm → snapshot), camera
 //! fault handling with back-off, and the ticks that keep the registers fresh between measurements.
 
 use super::workspace::{Calibrations, Workspace};
 use super::{Backoff, DeviceConfig, DeviceError};
 use crate::alarm::{AlarmMachine, AlarmStatus};
 use crate::capture::{CaptureError, FrameSource};
-use crate::measure::{measure_rectified, MeasureConfig, Measurement, Quality, Reason};
+use crate::measure::{MeasureConfig, Measurement, Quality, Reason};
 use crate::modbus::{RegisterSnapshot, SnapshotSource};
 use crate::settings::Settings;
 use opencv::core::Size;
@@ -31,6 +31,8 @@ pub struct Timings {
     pub capture_ms: f64,
     /// Downscale and rectification.
     pub rectify_ms: f64,
+    /// The key-point pipeline after rectification.
+    pub pipeline_ms: f64,
     /// The measurement.
     pub measure_ms: f64,
     /// The whole cycle, publication and annotation included.
@@ -100,7 +102,8 @@ impl Engine {
         let eye = calibs.max_input_size().map_or(cfg.eye_size, |(w, h)| (w * ds, h * ds));
         let work = calibs.max_input_size().unwrap_or((cfg.eye_size.0 / ds, cfg.eye_size.1 / ds));
         let rect = calibs.max_size().unwrap_or(work);
-        let ws = Workspace::new(eye, work, rect, ds, cfg.diagnostics_dir.as_deref())?;
+        let chain = super::Chain::new(cfg.pipeline.clone(), None).map_err(|e| DeviceError::Section { section: "pipeline", message: e.to_string() })?;
+        let ws = Workspace::new(eye, work, rect, ds, cfg.diagnostics_dir.as_deref(), chain)?;
         let now = Instant::now();
         let mut alarm = AlarmMachine::new(cfg.alarm.clone(), 0.0);
         alarm.set_health(true, !calibs.is_empty());
@@ -199,6 +202,11 @@ impl Engine {
         &self.ws
     }
 
+    /// The rectified pair of the last measurement.
+    pub fn rectified(&self) -> (&opencv::core::Mat, &opencv::core::Mat) {
+        self.ws.chain.rectified()
+    }
+
     /// Re-evaluates the alarm (staleness) and publishes a fresh heartbeat.
     pub fn tick(&mut self) {
         self.follow_settings();
@@ -220,11 +228,13 @@ impl Engine {
         let retry_s = self.cfg.backoff.delay_s(self.camera.failures);
         tracing::warn!(failures = self.camera.failures, retry_s, "camera fault: {e}");
         let m = Measurement::invalid(Reason::CameraFault);
-        self.finish(m, None, Some(e), Timings { total_ms: ms(t0), ..Timings::default() }, observer);
+        self.finish(m, false, Some(e), Timings { total_ms: ms(t0), ..Timings::default() }, observer);
         Cycle::CameraFault
     }
 
-    fn finish(&mut self, m: Measurement, details: Option<&crate::measure::Details>, error: Option<&CaptureError>, mut timings: Timings, observer: &mut dyn FnMut(&Report)) {
+    /// Publishes `m` and reports it; `measured` says the workspace's details belong to it (the
+    /// annotation draws them).
+    fn finish(&mut self, m: Measurement, measured: bool, error: Option<&CaptureError>, mut timings: Timings, observer: &mut dyn FnMut(&Report)) {
         let now_s = self.now_s();
         let th = self.settings.borrow().thresholds();
         self.status = self.alarm.observe(&m, &th, now_s);
@@ -233,8 +243,8 @@ impl Engine {
         self.last = Some(m);
         self.publish();
         let name = self.source.pair_name().unwrap_or("");
-        if let (Some(d), Some(c), Some(m)) = (details, self.ws.canvas.as_mut(), self.last.as_ref()) {
-            if let Err(e) = c.draw(&self.ws.rect_l, d, m, name, self.count) {
+        if let (true, Some(c), Some(m)) = (measured, self.ws.canvas.as_mut(), self.last.as_ref()) {
+            if let Err(e) = c.draw(self.ws.chain.rectified().0, self.ws.chain.details(), m, name, self.count) {
                 tracing::warn!("diagnostic image: {e}");
             }
         }
@@ -274,7 +284,7 @@ impl Engine {
         let Some(rect) = self.calibs.for_pair(self.source.calibration()) else {
             self.camera.failures = 0;
             let m = Measurement::invalid(Reason::CalibrationInvalid);
-            self.finish(m, None, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
+            self.finish(m, false, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
             return Cycle::Measured;
         };
         let ds = self.calibs.downscale();
@@ -293,26 +303,28 @@ impl Engine {
         }
         let t1 = Instant::now();
         let ws = &mut self.ws;
-        let rectified = if ds > 1 {
+        let (left, right) = if ds > 1 {
             let sz = Size::new(rw as i32, rh as i32);
-            opencv::imgproc::resize(&ws.pair.left, &mut ws.small_l, sz, 0.0, 0.0, opencv::imgproc::INTER_AREA)
-                .and_then(|_| opencv::imgproc::resize(&ws.pair.right, &mut ws.small_r, sz, 0.0, 0.0, opencv::imgproc::INTER_AREA))
-                .map_err(crate::stereo::StereoError::from)
-                .and_then(|_| rect.remap_pair(&ws.small_l, &ws.small_r, &mut ws.rect_l, &mut ws.rect_r))
+            let reduced = opencv::imgproc::resize(&ws.pair.left, &mut ws.small_l, sz, 0.0, 0.0, opencv::imgproc::INTER_AREA)
+                .and_then(|_| opencv::imgproc::resize(&ws.pair.right, &mut ws.small_r, sz, 0.0, 0.0, opencv::imgproc::INTER_AREA));
+            if let Err(e) = reduced {
+                tracing::warn!("downscale failed: {e}");
+                let m = Measurement::invalid(Reason::CalibrationMismatch);
+                self.finish(m, false, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
+                return Cycle::Measured;
+            }
+            (&ws.small_l, &ws.small_r)
         } else {
-            rect.remap_pair(&ws.pair.left, &ws.pair.right, &mut ws.rect_l, &mut ws.rect_r)
+            (&ws.pair.left, &ws.pair.right)
         };
-        if let Err(e) = rectified {
-            tracing::warn!("rectification failed: {e}");
-            let m = Measurement::invalid(Reason::CalibrationMismatch);
-            self.finish(m, None, None, Timings { capture_ms, total_ms: ms(t0), ..Timings::default() }, observer);
-            return Cycle::Measured;
-        }
-        let rectify_ms = ms(t1);
-        let t2 = Instant::now();
-        let (m, details) = measure_rectified(&mut ws.measure, rect, &ws.rect_l, &ws.rect_r, &[], &self.measure_cfg);
-        let measure_ms = ms(t2);
-        self.finish(m, Some(&details), None, Timings { capture_ms, rectify_ms, measure_ms, total_ms: ms(t0) }, observer);
+        let downscale_ms = ms(t1);
+        // One remap (inside the pipeline), the key-point pipeline, the measurement.
+        let m = ws.chain.run(rect, left, right, &self.measure_cfg);
+        let ct = *ws.chain.timings();
+        let rectify_ms = downscale_ms + ct.rectify_ms + ct.pipeline.rectify_ms;
+        let pipeline_ms = (ct.pipeline.total_ms - ct.pipeline.rectify_ms).max(0.0);
+        let measure_ms = ct.measure_ms;
+        self.finish(m, true, None, Timings { capture_ms, rectify_ms, pipeline_ms, measure_ms, total_ms: ms(t0) }, observer);
         Cycle::Measured
     }
 }

@@ -1,4 +1,4 @@
-//! The device loop: capture → rectify → measure → alarm → register snapshot on one dedicated
+//! The device loop: capture → rectify → pipeline → measure → alarm → register snapshot on one dedicated
 //! thread, over a workspace allocated once from the board, with the Modbus server on tokio tasks.
 //!
 //! [`Engine`] is one measurement cycle, synchronous and testable on its own; [`Device`] runs it on
@@ -107,6 +107,9 @@ pub struct DeviceConfig {
     pub frame: crate::board::FrameConfig,
     /// Measurement settings (bare diameter and density are replaced by the live settings).
     pub measure: MeasureConfig,
+    /// The key-point pipeline run before the measurement (the board's `[pipeline]`); its kept
+    /// matches join the measurement's surface points. `None`: the measurement alone.
+    pub pipeline: Option<crate::pipeline::PipelineConfig>,
     /// Alarm section.
     pub alarm: AlarmConfig,
     /// Modbus section.
@@ -140,6 +143,8 @@ impl DeviceConfig {
         alarm.validate().map_err(|e| DeviceError::Section { section: "alarm", message: e.to_string() })?;
         let modbus: ModbusConfig = section("modbus", &board.modbus)?;
         modbus.validate().map_err(|e| DeviceError::Section { section: "modbus", message: e.to_string() })?;
+        let pipeline: crate::pipeline::PipelineConfig = section("pipeline", &board.pipeline)?;
+        pipeline.validate().map_err(|e| DeviceError::Section { section: "pipeline", message: e.to_string() })?;
         let measure = MeasureConfig { bare_diameter_mm: board.measure.bare_diameter_mm, ice_density_kg_m3: board.measure.ice_density_kg_m3, ..MeasureConfig::default() };
         Ok(DeviceConfig {
             name: board.board.name.clone(),
@@ -149,6 +154,7 @@ impl DeviceConfig {
             downscale: board.frame.downscale.max(1),
             frame: board.frame.clone(),
             measure,
+            pipeline: Some(pipeline),
             alarm,
             modbus,
             calibration: board.paths.calibration.clone(),

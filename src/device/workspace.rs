@@ -149,12 +149,9 @@ pub struct Workspace {
     pub small_l: Mat,
     /// Right eye reduced.
     pub small_r: Mat,
-    /// Left rectified eye at working size.
-    pub rect_l: Mat,
-    /// Right rectified eye.
-    pub rect_r: Mat,
-    /// The measurement's own grey and edge buffers.
-    pub measure: crate::measure::Workspace,
+    /// Rectify → pipeline → measure, with their buffers (the rectified crop, key points, matches,
+    /// the measurement's scratch and details).
+    pub chain: super::Chain,
     /// The annotated diagnostic image and its PNG bytes.
     pub canvas: Option<Canvas>,
 }
@@ -167,7 +164,7 @@ impl Workspace {
     /// Buffers for eyes of `eye_size` reduced by `downscale` to `work_size` and rectified into
     /// `rect_size` (the crop window); a canvas when
     /// `diagnostics` names a folder (created here).
-    pub fn new(eye_size: (u32, u32), work_size: (u32, u32), rect_size: (u32, u32), downscale: u32, diagnostics: Option<&Path>) -> Result<Workspace, DeviceError> {
+    pub fn new(eye_size: (u32, u32), work_size: (u32, u32), rect_size: (u32, u32), downscale: u32, diagnostics: Option<&Path>, chain: super::Chain) -> Result<Workspace, DeviceError> {
         let (ew, eh) = eye_size;
         let (ww, wh) = work_size;
         let (rw, rh) = rect_size;
@@ -177,13 +174,14 @@ impl Workspace {
             Some(dir) => Some(Canvas::new(dir, rw, rh)?),
             None => None,
         };
-        Ok(Workspace { pair, small_l, small_r, rect_l: bgr(rw, rh)?, rect_r: bgr(rw, rh)?, measure: crate::measure::Workspace::default(), canvas })
+        Ok(Workspace { pair, small_l, small_r, chain, canvas })
     }
 
     /// Bytes held by the image buffers (an estimate from their sizes; the maps are in the
     /// rectifiers).
     pub fn image_bytes(&self) -> usize {
         let b = |m: &Mat| m.total() * m.elem_size().unwrap_or(0);
-        b(&self.pair.left) + b(&self.pair.right) + b(&self.small_l) + b(&self.small_r) + b(&self.rect_l) + b(&self.rect_r) + self.canvas.as_ref().map_or(0, Canvas::bytes)
+        let (rl, rr) = self.chain.rectified();
+        b(&self.pair.left) + b(&self.pair.right) + b(&self.small_l) + b(&self.small_r) + b(rl) + b(rr) + self.canvas.as_ref().map_or(0, Canvas::bytes)
     }
 }
