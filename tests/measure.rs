@@ -152,3 +152,23 @@ fn a_reused_workspace_gives_the_answers_of_fresh_ones() {
         assert_eq!(details.fit.map(|f| format!("{:?}", f.fit)), fresh_details.fit.map(|f| format!("{:?}", f.fit)), "fit of measurement {k} (pair {i})");
     }
 }
+
+/// A locator that finds the conductor in one camera and a texture line in the other must not
+/// fit a cylinder to the two: the field rig with a vertical baseline, seed 20, once reported
+/// D 4.25 mm "ok" (truth 70 mm) from a left band crossing the right one at 30°. Now the two
+/// cameras' bands must run the same way; whatever comes out, no wrong number is "ok".
+#[test]
+fn bands_that_disagree_between_the_cameras_give_no_ok_number() {
+    let mut cfg = SceneConfig::preset(Preset::Field, 20);
+    cfg.vertical_baseline = true;
+    let (m, d, scene, _) = run(&cfg);
+    let truth_mm = scene.truth.diameter_m * 1000.0;
+    eprintln!("field vertical seed 20: D {:.3} mm (truth {truth_mm}), {:?} {:?}", m.diameter_mm, m.quality, m.reason);
+    if m.quality == Quality::Ok {
+        assert!((m.diameter_mm - truth_mm).abs() < 3.0, "ok with D {:.3} mm against {truth_mm}", m.diameter_mm);
+    }
+    if let Some((l, r)) = d.bands {
+        let angle = (l.axis.theta - r.axis.theta).rem_euclid(std::f64::consts::PI).to_degrees();
+        assert!(angle.min(180.0 - angle) <= icesight::measure::MAX_AXIS_DISAGREEMENT_DEG, "bands {angle:.1}° apart");
+    }
+}

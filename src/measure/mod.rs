@@ -11,7 +11,7 @@ pub mod texture;
 pub mod thickness;
 mod workspace;
 
-pub use run::{measure_rectified, MeasureConfig};
+pub use run::{measure_rectified, MeasureConfig, MAX_AXIS_DISAGREEMENT_DEG};
 pub use workspace::{Details, Timings, Workspace};
 
 use serde::{Deserialize, Serialize};

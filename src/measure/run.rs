@@ -73,6 +73,15 @@ fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
     Ok(())
 }
 
+/// Largest angle between the left and right conductor axes of one hypothesis (degrees).
+pub const MAX_AXIS_DISAGREEMENT_DEG: f64 = 3.0;
+
+/// Angle between two image lines (degrees, 0..=90): θ and θ + π are one line.
+fn axis_angle_deg(a: &super::locate::Line, b: &super::locate::Line) -> f64 {
+    let d = (a.theta - b.theta).rem_euclid(std::f64::consts::PI);
+    d.min(std::f64::consts::PI - d).to_degrees()
+}
+
 /// Measures the conductor on a rectified pair, writing what it found into `details` (cleared
 /// first, its buffers reused). Never fails: a problem gives an invalid measurement with its reason
 /// (and whatever was found, in `details`). Allocates no Rust heap memory once `ws` and `details`
@@ -110,12 +119,18 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
     // it and scatters the surface points; a band that covers only part of the conductor (one
     // silhouette and a shading boundary) fits tightly but narrower. So: of the hypotheses whose
     // points fit within twice the tightest scatter, the widest cylinder wins.
-    let n = bands_l.len().max(bands_r.len());
+    // Every left hypothesis with every right one whose axis runs the same way: the two cameras
+    // see one straight conductor from nearly the same direction, so its image lines agree within
+    // MAX_AXIS_DISAGREEMENT_DEG (depth varying along the line turns them by a degree at most).
+    let mut n = 0;
     let mut failure: Option<Measurement> = None;
-    for (i, slot) in ws.attempts.iter_mut().enumerate().take(n) {
-        let (bl, br) = (bands_l[i.min(bands_l.len() - 1)], bands_r[i.min(bands_r.len() - 1)]);
-        if let Err(m) = attempt(&gl, &gr, bl, br, rect, extra, cfg, &mut ws.scratch, slot, &mut details.timings) {
-            failure.get_or_insert(m);
+    for bl in &bands_l {
+        for br in bands_r.iter().filter(|br| axis_angle_deg(&bl.axis, &br.axis) <= MAX_AXIS_DISAGREEMENT_DEG) {
+            let Some(slot) = ws.attempts.get_mut(n) else { break };
+            n += 1;
+            if let Err(m) = attempt(&gl, &gr, *bl, *br, rect, extra, cfg, &mut ws.scratch, slot, &mut details.timings) {
+                failure.get_or_insert(m);
+            }
         }
     }
     let fits = || ws.attempts[..n].iter().enumerate().filter_map(|(i, a)| a.fit.map(|f| (i, f)));

@@ -18,7 +18,7 @@ pub struct Workspace {
     pub(super) locator: Locator,
     pub(super) scratch: Scratch,
     /// One slot per locator hypothesis.
-    pub(super) attempts: [Attempt; MAX_HYPOTHESES],
+    pub(super) attempts: [Attempt; MAX_HYPOTHESES * MAX_HYPOTHESES],
 }
 
 /// Stage times of one measurement (ms), summed over the hypotheses measured; a stage not reached
