@@ -48,3 +48,25 @@ fn bad_input_exits_2_with_the_file_named_and_a_failed_measurement_exits_0() {
     let o = icesight().args(["synth"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "bad usage");
 }
+
+#[test]
+fn measure_method_feeds_the_pipelines_matches_or_none() {
+    let fx = crate::common::fixtures().join("lab-2-raw-dim");
+    for (method, kept) in [("icesight", true), ("paper", true), ("none", false)] {
+        let o = icesight().args(["measure", "--json", "--method", method, "--calib"]).arg(fx.join("calib.yml")).arg(fx.join("left.png")).arg(fx.join("right.png")).output().unwrap();
+        assert!(o.status.success(), "{method}: {}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["method"], method);
+        assert_eq!(v["quality"], "ok", "{method}: {v}");
+        assert!((v["diameter_mm"].as_f64().unwrap() - 82.0).abs() < 1.0, "{method}: {}", v["diameter_mm"]);
+        let n = v["matches"].as_array().unwrap().len();
+        assert_eq!(n > 30, kept, "{method}: {n} kept key-point matches");
+        assert!(v["texture_matches"].as_array().unwrap().len() > 100);
+        // The pipeline's matches join the surface points: more of them than the texture alone.
+        let points = v["matches_used"].as_u64().unwrap() as usize;
+        assert!(if kept { points > v["texture_matches"].as_array().unwrap().len() } else { points > 0 }, "{method}: {points} points");
+    }
+    let o = icesight().args(["measure", "--method", "bogus", "--calib", "x", "a", "b"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("one of none, orb"));
+}

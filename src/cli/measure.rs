@@ -1,12 +1,13 @@
 //! `icesight measure`: one stereo pair, one measurement.
 
 use crate::calib::StereoCalib;
-use crate::measure::{measure_rectified, Details, MeasureConfig, Workspace};
+use crate::device::Chain;
+use crate::measure::{MeasureConfig, Measurement, Reason};
+use crate::pipeline::Method;
 use crate::stereo::Rectifier;
 use opencv::core::Mat;
 use opencv::prelude::*;
 use std::path::PathBuf;
-use std::time::Instant;
 
 /// Arguments of `icesight measure`.
 #[derive(Debug, clap::Args)]
@@ -24,12 +25,42 @@ pub struct MeasureArgs {
     /// Ice density in kg/m³ [default: 900, glaze].
     #[arg(long)]
     pub ice_density: Option<f64>,
+    /// Key-point method whose kept matches join the measurement's surface points (`none`: the
+    /// measurement's own texture correlation alone).
+    #[arg(long, default_value = "icesight", value_parser = parse_method)]
+    pub method: MeasureMethod,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
     /// Write a PNG: both rectified images side by side, matches, edges, axis and the numbers.
     #[arg(long, value_name = "OUT.png")]
     pub annotate: Option<PathBuf>,
+}
+
+/// `--method`: a pipeline method or none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeasureMethod {
+    /// The measurement alone.
+    None,
+    /// A named pipeline method.
+    Pipeline(Method),
+}
+
+impl MeasureMethod {
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            MeasureMethod::None => "none",
+            MeasureMethod::Pipeline(m) => m.name(),
+        }
+    }
+}
+
+fn parse_method(s: &str) -> Result<MeasureMethod, String> {
+    if s == "none" {
+        return Ok(MeasureMethod::None);
+    }
+    Method::ALL.into_iter().find(|m| m.name() == s).map(MeasureMethod::Pipeline).ok_or_else(|| format!("unknown method {s:?}; one of none, {}", Method::ALL.map(Method::name).join(", ")))
 }
 
 fn read_image(p: &PathBuf) -> Result<Mat, super::CliError> {
@@ -58,35 +89,38 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     if let Some(r) = args.ice_density {
         cfg.ice_density_kg_m3 = r;
     }
-    let t0 = Instant::now();
-    let rect = Rectifier::new(&calib, left.cols() as u32, left.rows() as u32);
-    let (mut rl, mut rr) = (Mat::default(), Mat::default());
-    let mut details = Details::default();
-    let (m, rect_ms, rect) = match rect {
-        Ok(rect) => {
-            rect.remap_pair(&left, &right, &mut rl, &mut rr).map_err(|e| super::CliError::Internal(e.to_string()))?;
-            let rect_ms = t0.elapsed().as_secs_f64() * 1e3;
-            let m = measure_rectified(&mut Workspace::default(), &rect, &rl, &rr, &[], &cfg, &mut details);
-            (m, rect_ms, Some(rect))
-        }
-        Err(_) => {
-            (rl, rr) = (left.clone(), right.clone());
-            (crate::measure::Measurement::invalid(crate::measure::Reason::CalibrationMismatch), 0.0, None)
-        }
+    let mut chain = match args.method {
+        MeasureMethod::None => Chain::new(None, None),
+        MeasureMethod::Pipeline(m) => Chain::for_method(m),
+    }
+    .map_err(|e| super::CliError::Internal(e.to_string()))?;
+    let rect = Rectifier::new(&calib, left.cols() as u32, left.rows() as u32).ok();
+    let m = match &rect {
+        Some(rect) => chain.run(rect, &left, &right, &cfg),
+        None => Measurement::invalid(Reason::CalibrationMismatch),
     };
+    let details = chain.details();
     if let Some(out) = &args.annotate {
-        let img = crate::measure::annotate::side_by_side(&rl, &rr, &details, &m).map_err(|e| super::CliError::Internal(e.to_string()))?;
+        let (rl, rr) = if rect.is_some() { chain.rectified() } else { (&left, &right) };
+        let img = crate::measure::annotate::side_by_side(rl, rr, details, &m).map_err(|e| super::CliError::Internal(e.to_string()))?;
         let ok = opencv::imgcodecs::imwrite(out, &img, &opencv::core::Vector::new()).map_err(|e| super::CliError::Input(format!("{}: {e}", out.display())))?;
         if !ok {
             return Err(super::CliError::Input(format!("{}: could not write the PNG", out.display())));
         }
     }
+    let t = chain.timings();
     let mut timings = serde_json::Map::new();
-    timings.insert("rectify".into(), rect_ms.into());
+    timings.insert("rectify".into(), (t.rectify_ms + t.pipeline.rectify_ms).into());
+    for (k, v) in t.pipeline.stages().into_iter().filter(|(k, _)| !matches!(*k, "rectify" | "total")) {
+        timings.insert(k.into(), v.into());
+    }
     for (k, v) in details.timings.stages() {
         timings.insert(k.into(), v.into());
     }
-    let matches: Vec<[f64; 4]> = match &rect {
+    timings.insert("total".into(), t.total_ms.into());
+    // The kept key-point matches (input pixels) and the dense texture matches of the range.
+    let matches: Vec<[f64; 4]> = chain.matches().kept().collect();
+    let texture: Vec<[f64; 4]> = match &rect {
         Some(r) => details
             .texture
             .iter()
@@ -101,14 +135,16 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     if args.json {
         let mut v = serde_json::to_value(&m).map_err(|e| super::CliError::Internal(e.to_string()))?;
         if let Some(o) = v.as_object_mut() {
+            o.insert("method".into(), args.method.name().into());
             o.insert("timings_ms".into(), timings.into());
             o.insert("matches".into(), serde_json::json!(matches));
+            o.insert("texture_matches".into(), serde_json::json!(texture));
         }
         println!("{v}");
     } else {
         println!(
-            "diameter {:.2} ± {:.2} mm, radial ice {:.2} mm, load {:.3} kg/m, distance {:.4} m, quality {:?} ({:?}), {} matches, {} stations",
-            m.diameter_mm, m.diameter_sigma_mm, m.radial_thickness_mm, m.ice_load_kg_per_m, m.distance_m, m.quality, m.reason, m.matches_used, m.stations_used
+            "diameter {:.2} ± {:.2} mm, radial ice {:.2} mm, load {:.3} kg/m, distance {:.4} m, quality {:?} ({:?}), {} key-point matches kept, {} surface points, {} stations",
+            m.diameter_mm, m.diameter_sigma_mm, m.radial_thickness_mm, m.ice_load_kg_per_m, m.distance_m, m.quality, m.reason, matches.len(), m.matches_used, m.stations_used
         );
     }
     Ok(())
