@@ -15,6 +15,7 @@ mod fuzz_regressions;
 mod measure;
 mod modbus;
 mod pipeline;
+mod powerlines;
 mod props;
 mod soak_faults;
 mod stereo;

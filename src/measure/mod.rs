@@ -9,6 +9,7 @@ pub mod locate;
 mod run;
 pub mod texture;
 pub mod thickness;
+pub mod thin;
 mod workspace;
 
 pub use run::{measure_rectified, MeasureConfig, MAX_AXIS_DISAGREEMENT_DEG};
