@@ -35,11 +35,30 @@ impl Default for TextureParams {
 /// A rectified match: left (x, y), right (x, y), correlation peak.
 pub type RectMatch = ([f64; 4], f64);
 
+/// A left window (the template): its pixels and integer sums, so that each candidate on the
+/// right needs only Σl·r, Σr and Σr² (exact in integers).
 #[derive(Default)]
 struct Window {
-    vals: Vec<f64>,
-    mean: f64,
-    norm: f64,
+    vals: Vec<i32>,
+    h: i32,
+    sum: i64,
+    /// n·Σl² − (Σl)².
+    var_n: i64,
+}
+
+impl Window {
+    /// Pixel count.
+    fn n(&self) -> i64 {
+        self.vals.len() as i64
+    }
+    /// √Σ(l − mean)², the template's norm.
+    fn norm(&self) -> f64 {
+        (self.var_n as f64 / self.n().max(1) as f64).sqrt()
+    }
+    /// The grey-level standard deviation.
+    fn spread(&self) -> f64 {
+        self.norm() / (self.vals.len() as f64).sqrt()
+    }
 }
 
 /// Buffers of [`correlate`] and [`outside_agreement`], reused from one band to the next.
@@ -47,7 +66,6 @@ struct Window {
 pub struct TextureScratch {
     grid: Vec<(i64, i64, f64)>,
     lw: Window,
-    rw: Window,
     scores: Vec<f64>,
     coarse: Vec<(f64, f64)>,
     ds: Vec<f64>,
@@ -55,38 +73,60 @@ pub struct TextureScratch {
     pts: Vec<(f64, f64)>,
 }
 
+/// Whether the (2h+1)² window at (x, y) lies inside `img`.
+fn inside(img: &Gray, x: i64, y: i64, h: i32) -> bool {
+    let h = h as i64;
+    x - h >= 0 && y - h >= 0 && x + h < img.width as i64 && y + h < img.height as i64
+}
+
+/// The window of half size `h` at (x, y) into `out`; false when it leaves the image.
 fn window(img: &Gray, x: i64, y: i64, h: i32, out: &mut Window) -> bool {
     out.vals.clear();
-    let (w, hh) = (img.width as i64, img.height as i64);
-    if x - (h as i64) < 0 || y - (h as i64) < 0 || x + (h as i64) >= w || y + (h as i64) >= hh {
+    if !inside(img, x, y, h) {
         return false;
     }
+    let side = 2 * h as usize + 1;
     for dy in -h..=h {
-        let row = ((y + dy as i64) * w) as usize;
-        for dx in -h..=h {
-            out.vals.push(img.data[row + (x + dx as i64) as usize] as f64);
-        }
+        let start = (y + dy as i64) as usize * img.width + (x - h as i64) as usize;
+        out.vals.extend(img.data[start..start + side].iter().map(|&v| v as i32));
     }
-    let n = out.vals.len() as f64;
-    out.mean = out.vals.iter().sum::<f64>() / n;
-    out.norm = out.vals.iter().map(|v| (v - out.mean).powi(2)).sum::<f64>().sqrt();
+    let (sum, sq) = out.vals.iter().fold((0i64, 0i64), |a, &v| (a.0 + v as i64, a.1 + (v * v) as i64));
+    (out.h, out.sum, out.var_n) = (h, sum, out.n() * sq - sum * sum);
     true
 }
 
-fn zncc(a: &Window, b: &Window) -> f64 {
-    if a.norm < 1e-9 || b.norm < 1e-9 {
+/// Zero-mean normalised cross-correlation of the template with the right window at (x, y);
+/// −1 outside the image or where either window is flat.
+fn zncc(t: &Window, img: &Gray, x: i64, y: i64) -> f64 {
+    let h = t.h;
+    if !inside(img, x, y, h) || t.var_n == 0 {
         return -1.0;
     }
-    let s: f64 = a.vals.iter().zip(&b.vals).map(|(x, y)| (x - a.mean) * (y - b.mean)).sum();
-    s / (a.norm * b.norm)
+    let side = 2 * h as usize + 1;
+    let (mut lr, mut sr, mut rr) = (0i32, 0i32, 0i32);
+    for (row, tv) in t.vals.chunks_exact(side).enumerate() {
+        let start = (y - h as i64 + row as i64) as usize * img.width + (x - h as i64) as usize;
+        for (&l, &r) in tv.iter().zip(&img.data[start..start + side]) {
+            let r = r as i32;
+            lr += l * r;
+            sr += r;
+            rr += r * r;
+        }
+    }
+    let n = t.n();
+    let var_r = n * rr as i64 - (sr as i64).pow(2);
+    if var_r == 0 {
+        return -1.0;
+    }
+    (n * lr as i64 - t.sum * sr as i64) as f64 / ((t.var_n as f64) * (var_r as f64)).sqrt()
 }
 
 /// Best disparity in [lo, hi] for the left window at (x, y): (subpixel disparity, peak score).
-fn search(left: &Window, right: &Gray, x: i64, y: i64, h: i32, lo: i64, hi: i64, vertical: bool, scratch: &mut Window, scores: &mut Vec<f64>) -> Option<(f64, f64)> {
+fn search(left: &Window, right: &Gray, x: i64, y: i64, lo: i64, hi: i64, vertical: bool, scores: &mut Vec<f64>) -> Option<(f64, f64)> {
     scores.clear();
     for d in lo..=hi {
         let (xr, yr) = if vertical { (x, y - d) } else { (x - d, y) };
-        scores.push(if window(right, xr, yr, h, scratch) { zncc(left, scratch) } else { -1.0 });
+        scores.push(zncc(left, right, xr, yr));
     }
     let (i, &best) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
     if i == 0 || i + 1 == scores.len() {
@@ -103,7 +143,7 @@ fn search(left: &Window, right: &Gray, x: i64, y: i64, h: i32, lo: i64, hi: i64,
 #[allow(clippy::too_many_arguments)]
 pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: f64, d_max: f64, p: &TextureParams, scratch: &mut TextureScratch, out: &mut Vec<RectMatch>) {
     out.clear();
-    let TextureScratch { grid, lw, rw, scores, coarse, ds, keep, .. } = scratch;
+    let TextureScratch { grid, lw, scores, coarse, ds, keep, .. } = scratch;
     let h = (band.half_width_px * 0.35).floor().clamp(2.0, p.max_half_window as f64) as i32;
     let max_off = (band.half_width_px * p.band_fraction - h as f64).max(0.0);
     let (nx, ny) = band.axis.normal();
@@ -129,8 +169,8 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
     coarse.clear();
     let stride = (grid.len() / 60).max(1);
     for &(x, y, s) in grid.iter().step_by(stride) {
-        if window(left, x, y, h + 2, lw) && lw.norm / ((lw.vals.len() as f64).sqrt()) >= p.min_texture {
-            if let Some((d, score)) = search(lw, right, x, y, h + 2, lo, hi, vertical, rw, scores) {
+        if window(left, x, y, h + 2, lw) && lw.spread() >= p.min_texture {
+            if let Some((d, score)) = search(lw, right, x, y, lo, hi, vertical, scores) {
                 // The larger coarse window tolerates a lower peak; the line fit rejects strays.
                 if score >= p.min_zncc - 0.1 {
                     coarse.push((s, d));
@@ -140,7 +180,7 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
     }
     let Some((alpha, beta)) = robust_line(coarse, ds, keep) else { return };
     for &(x, y, s) in grid.iter() {
-        if !window(left, x, y, h, lw) || lw.norm / ((lw.vals.len() as f64).sqrt()) < p.min_texture {
+        if !window(left, x, y, h, lw) || lw.spread() < p.min_texture {
             continue;
         }
         let model = alpha + beta * s;
@@ -148,7 +188,7 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
         if fhi - flo < 2 {
             continue;
         }
-        if let Some((d, score)) = search(lw, right, x, y, h, flo, fhi, vertical, rw, scores) {
+        if let Some((d, score)) = search(lw, right, x, y, flo, fhi, vertical, scores) {
             if score >= p.min_zncc {
                 let (xr, yr) = if vertical { (x as f64, y as f64 - d) } else { (x as f64 - d, y as f64) };
                 out.push(([x as f64, y as f64, xr, yr], score));
@@ -192,7 +232,7 @@ fn robust_line(pts: &[(f64, f64)], ds: &mut Vec<f64>, keep: &mut Vec<(f64, f64)>
 /// another range, so few do; beyond a shading boundary taken for a silhouette lies more
 /// conductor, so most do. Disparity along the band is the line fitted to `matches`.
 pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool, matches: &[RectMatch], scratch: &mut TextureScratch) -> (f64, f64) {
-    let TextureScratch { lw, rw, scores, pts, .. } = scratch;
+    let TextureScratch { lw, scores, pts, .. } = scratch;
     // d = α + β·x (or y when vertical) from the texture matches.
     pts.clear();
     pts.extend(matches.iter().map(|(m, _)| if vertical { (m[1], m[1] - m[3]) } else { (m[0], m[0] - m[2]) }));
@@ -211,13 +251,13 @@ pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool,
             s += 8.0;
             let off = -edge.distance(cx, cy) + dir * (h as f64 + 2.5);
             let (x, y) = ((cx + off * nx).round() as i64, (cy + off * ny).round() as i64);
-            if !window(left, x, y, h, lw) || lw.norm / (lw.vals.len() as f64).sqrt() < 4.0 {
+            if !window(left, x, y, h, lw) || lw.spread() < 4.0 {
                 continue;
             }
             let d = alpha + beta * if vertical { y as f64 } else { x as f64 };
             let (lo, hi) = (d.round() as i64 - 3, d.round() as i64 + 3);
             total += 1;
-            if search(lw, right, x, y, h, lo, hi, vertical, rw, scores).is_some_and(|(_, sc)| sc >= 0.8) {
+            if search(lw, right, x, y, lo, hi, vertical, scores).is_some_and(|(_, sc)| sc >= 0.8) {
                 agree += 1;
             }
         }
