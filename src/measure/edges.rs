@@ -98,27 +98,35 @@ fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams, profile: &mut Vec<f6
     while s < diag {
         let (cx, cy) = (x0 + s * tx, y0 + s * ty);
         s += p.station_step_px;
-        // Profile across the band at 0.5 px steps, averaged along the axis.
-        profile.clear();
+        // The profile across the band at whole-pixel offsets −reach + k, averaged along the axis.
+        // A station counts only where the whole profile (at 0.5 px steps across) lies inside the
+        // image: the image is convex, so the corners of that parallelogram decide.
         let n = (2.0 * reach / 0.5) as usize + 1;
-        let mut complete = true;
-        for i in 0..n {
-            let o = -reach + 0.5 * i as f64;
-            let mut acc = 0.0;
-            for k in -p.along_half_px..=p.along_half_px {
-                match img.sample(cx + k as f64 * tx + o * nx, cy + k as f64 * ty + o * ny) {
-                    Some(v) => acc += v,
-                    None => complete = false,
-                }
-            }
-            profile.push(acc / (2 * p.along_half_px + 1) as f64);
-        }
-        if !complete {
+        let far = -reach + 0.5 * (n - 1) as f64;
+        let a = p.along_half_px as f64;
+        let corner = |k: f64, o: f64| img.sample(cx + k * tx + o * nx, cy + k * ty + o * ny).is_some();
+        if !(corner(-a, -reach) && corner(a, -reach) && corner(-a, far) && corner(a, far)) {
             continue;
         }
-        // Expected offsets of the two edges at this station (they need not be parallel).
+        // Expected offsets of the two edges at this station (they need not be parallel); only
+        // the pixels an edge search can read (see `edge_in_profile`) are sampled.
         let ha = band.edge_a.distance(cx, cy);
         let hb = band.edge_b.distance(cx, cy);
+        profile.clear();
+        profile.resize(n.div_ceil(2), 0.0);
+        for expect in [-ha, -hb] {
+            let k_of = |o: f64| (o + reach).round() as isize;
+            let lo = (k_of(expect - p.search_px) - PROFILE_MARGIN).max(0) as usize;
+            let hi = ((k_of(expect + p.search_px) + PROFILE_MARGIN).max(-1) as usize + 1).min(profile.len());
+            for (k, v) in profile.iter_mut().enumerate().take(hi).skip(lo) {
+                let o = -reach + k as f64;
+                let mut acc = 0.0;
+                for j in -p.along_half_px..=p.along_half_px {
+                    acc += img.sample(cx + j as f64 * tx + o * nx, cy + j as f64 * ty + o * ny).unwrap_or(0.0);
+                }
+                *v = acc / (2 * p.along_half_px + 1) as f64;
+            }
+        }
         let ea = edge_in_profile(profile, reach, -ha, p, -1.0);
         let eb = edge_in_profile(profile, reach, -hb, p, 1.0);
         if let (Some((oa, qa)), Some((ob, qb))) = (ea, eb) {
@@ -140,6 +148,9 @@ fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams, profile: &mut Vec<f6
     Ok(())
 }
 
+/// Pixels beyond its search range that [`edge_in_profile`] may read (at most 6: the inside spread).
+const PROFILE_MARGIN: isize = 7;
+
 /// Offset (px along the normal) of the edge near `expect`; `outward` is −1 when the outside
 /// lies at smaller offsets, +1 when at larger ones.
 ///
@@ -149,11 +160,8 @@ fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams, profile: &mut Vec<f6
 /// either side, as a mid-level crossing would be when texture moves the inside level.
 /// Returns the offset and the ratio of the inside texture's spread to the edge contrast.
 fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outward: f64) -> Option<(f64, f64)> {
-    // Whole-pixel samples are the even indices of the half-pixel profile.
-    let px = |k: isize| -> Option<f64> {
-        let i = 2 * k;
-        (i >= 0 && (i as usize) < prof.len()).then(|| prof[i as usize])
-    };
+    // Only pixels within PROFILE_MARGIN of the search range hold samples (see find_edges_once).
+    let px = |k: isize| -> Option<f64> { (k >= 0 && (k as usize) < prof.len()).then(|| prof[k as usize]) };
     let offset = |k: f64| -reach + k;
     let k_of = |o: f64| (o + reach).round() as isize;
     let grad = |k: isize| -> Option<f64> { Some(0.5 * (px(k + 1)? - px(k - 1)?)) };
