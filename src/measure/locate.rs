@@ -118,7 +118,7 @@ pub struct Locator {
     lines: Vector<Vec2f>,
     cand: heapless::Vec<Line, MAX_CANDIDATE_LINES>,
     pairs: Vec<Band>,
-    valid: Vec<(f64, f64, Band)>,
+    order: Vec<usize>,
     support: Support,
 }
 
@@ -154,19 +154,31 @@ impl Locator {
         // edge) lies within it.
         self.pairs.clear();
         self.pairs.extend(pairs(&self.cand, max_gap));
-        self.valid.clear();
-        for band in &self.pairs {
-            let (consistency, steps) = support(&img, band, &mut self.support);
-            if consistency >= 0.6 && steps >= 0.5 {
-                self.valid.push((2.0 * band.half_width_px, steps, *band));
-            }
-        }
         // Hough's lines come in near-duplicates a pixel or two apart: among the pairs nearly as
         // wide as the widest, the one whose lines sit on the steps most often is on the
         // silhouettes (a pair overshooting into a uniform sky still looks consistent, but steps
-        // less often).
-        let widest = self.valid.iter().map(|v| v.0).fold(0.0, f64::max);
-        let by_profile = self.valid.iter().filter(|v| v.0 >= 0.8 * widest).max_by(|x, y| x.1.total_cmp(&y.1).then(x.0.total_cmp(&y.0))).map(|v| v.2);
+        // less often). So the pairs are judged widest first, down to 0.8 of the widest that
+        // passes; ties go to the later pair in Hough's order.
+        self.order.clear();
+        self.order.extend(0..self.pairs.len());
+        self.order.sort_unstable_by(|&i, &j| self.pairs[j].half_width_px.total_cmp(&self.pairs[i].half_width_px));
+        let mut best: Option<(f64, usize)> = None;
+        let mut widest = None;
+        for &i in &self.order {
+            let band = &self.pairs[i];
+            let width = 2.0 * band.half_width_px;
+            if widest.is_some_and(|w| width < 0.8 * w) {
+                break;
+            }
+            let (consistency, steps) = support(&img, band, &mut self.support);
+            if consistency >= 0.6 && steps >= MIN_STEP_FRACTION {
+                widest.get_or_insert(width);
+                if best.is_none_or(|(bs, bi)| steps.total_cmp(&bs).then(width.total_cmp(&(2.0 * self.pairs[bi].half_width_px))).then(i.cmp(&bi)).is_gt()) {
+                    best = Some((steps, i));
+                }
+            }
+        }
+        let by_profile = best.map(|(_, i)| self.pairs[i]);
         // Second opinion: the pair whose two edges step with one sign most strongly and most often
         // (ice darker or brighter than a uniform backdrop on both sides).
         let mut by_step: Option<(f64, Band)> = None;
@@ -244,64 +256,74 @@ fn step_support(img: &Gray, band: &Band) -> f64 {
     frac * frac * sum / agree.max(1) as f64
 }
 
+/// Fraction of its stations at which a band's two edges must both step.
+const MIN_STEP_FRACTION: f64 = 0.5;
+
 /// Samples across the band in one station's profile.
 const PROFILE_SAMPLES: usize = 11;
 
-/// Buffers of [`support`]: the profiles of one band's stations and their sort scratch.
+/// Buffers of [`support`]: the stations that count, their profiles and the median scratch.
 #[derive(Default)]
 struct Support {
+    stations: Vec<(f64, f64, f64, f64)>,
     profiles: Vec<[f64; PROFILE_SAMPLES]>,
     col: Vec<f64>,
     cs: Vec<f64>,
 }
 
 /// (median correlation of each station's cross-band profile with the median profile, fraction of
-/// stations where both edges step by more than 4 grey levels within ±2 px).
+/// stations where both edges step by more than 4 grey levels within ±2 px). A band that steps at
+/// fewer than half its stations fails whatever its profiles, so they are not sampled then.
 fn support(img: &Gray, band: &Band, buf: &mut Support) -> (f64, f64) {
     const N: usize = PROFILE_SAMPLES;
     let (tx, ty) = band.axis.direction();
     let (nx, ny) = band.axis.normal();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
     let diag = ((img.width.pow(2) + img.height.pow(2)) as f64).sqrt();
-    let profiles = &mut buf.profiles;
-    profiles.clear();
-    let (mut steps, mut total) = (0usize, 0usize);
+    let stations = &mut buf.stations;
+    stations.clear();
+    let mut steps = 0usize;
     let mut s = -diag;
     while s < diag {
         let (cx, cy) = (x0 + s * tx, y0 + s * ty);
         s += diag / 64.0;
-        let (da, db) = (band.edge_a.distance(cx, cy), band.edge_b.distance(cx, cy));
-        // Offsets of the two edges from the station along the normal: −da and −db.
-        let (oa, ob) = (-da, -db);
+        // Offsets of the two edges from the station along the normal.
+        let (oa, ob) = (-band.edge_a.distance(cx, cy), -band.edge_b.distance(cx, cy));
         let at = |o: f64| img.sample(cx + o * nx, cy + o * ny);
-        let mut prof = [0.0; N];
-        let mut ok = true;
-        for (k, p) in prof.iter_mut().enumerate() {
-            let o = oa + (ob - oa) * (k as f64 + 0.5) / N as f64;
-            match at(o) {
-                Some(v) => *p = v,
-                None => ok = false,
-            }
-        }
         let step = |o: f64, dir: f64| -> Option<f64> { Some((at(o + dir * 2.0)? - at(o - dir * 2.0)?).abs()) };
-        if let (true, Some(sa), Some(sb)) = (ok, step(oa, 1.0), step(ob, -1.0)) {
-            total += 1;
+        // The step samples span the profile's, and the image is convex: the profile is inside.
+        if let (Some(sa), Some(sb)) = (step(oa, 1.0), step(ob, -1.0)) {
             if sa > 4.0 && sb > 4.0 {
                 steps += 1;
             }
-            profiles.push(prof);
+            stations.push((cx, cy, oa, ob));
         }
     }
-    if profiles.len() < 8 {
+    let total = stations.len();
+    if total < 8 {
         return (0.0, 0.0);
+    }
+    let step_fraction = steps as f64 / total as f64;
+    if step_fraction < MIN_STEP_FRACTION {
+        return (0.0, step_fraction);
+    }
+    let profiles = &mut buf.profiles;
+    profiles.clear();
+    for &(cx, cy, oa, ob) in stations.iter() {
+        let mut prof = [0.0; N];
+        for (k, p) in prof.iter_mut().enumerate() {
+            let o = oa + (ob - oa) * (k as f64 + 0.5) / N as f64;
+            *p = img.sample(cx + o * nx, cy + o * ny).unwrap_or(0.0);
+        }
+        profiles.push(prof);
     }
     let mut median = [0.0; N];
     let col = &mut buf.col;
     for (k, m) in median.iter_mut().enumerate() {
         col.clear();
         col.extend(profiles.iter().map(|p| p[k]));
-        col.sort_by(f64::total_cmp);
-        *m = col[col.len() / 2];
+        let mid = col.len() / 2;
+        *m = *col.select_nth_unstable_by(mid, f64::total_cmp).1;
     }
     let corr = |p: &[f64; N]| {
         let (ma, mb) = (p.iter().sum::<f64>() / N as f64, median.iter().sum::<f64>() / N as f64);
@@ -317,8 +339,8 @@ fn support(img: &Gray, band: &Band, buf: &mut Support) -> (f64, f64) {
     let cs = &mut buf.cs;
     cs.clear();
     cs.extend(profiles.iter().map(corr));
-    cs.sort_by(f64::total_cmp);
-    (cs[cs.len() / 2], steps as f64 / total.max(1) as f64)
+    let mid = cs.len() / 2;
+    (*cs.select_nth_unstable_by(mid, f64::total_cmp).1, step_fraction)
 }
 
 /// Expresses `b` with the same normal orientation as `a` (θ and θ+π describe one line).
