@@ -1,7 +1,8 @@
 //! Locating the conductor: its two silhouette lines in a rectified grey image (Canny + Hough).
 
 use super::MeasureError;
-use opencv::core::{Mat, Size, Vec2f, Vector};
+use super::hough::Hough;
+use opencv::core::{Mat, Size};
 use opencv::prelude::*;
 
 /// A borrowed 8-bit grey image with bilinear sampling.
@@ -115,7 +116,7 @@ pub struct Locator {
     /// The reduced grey image (also free for a caller's scratch use between calls).
     pub(super) small: Mat,
     edges: Mat,
-    lines: Vector<Vec2f>,
+    hough: Hough,
     cand: heapless::Vec<Line, MAX_CANDIDATE_LINES>,
     pairs: Vec<Band>,
     order: Vec<usize>,
@@ -138,11 +139,10 @@ impl Locator {
         opencv::imgproc::resize(grey, &mut self.small, Size::new(0, 0), scale, scale, opencv::imgproc::INTER_AREA)?;
         opencv::imgproc::canny(&self.small, &mut self.edges, 20.0, 60.0, 3, true)?;
         let min_votes = (self.small.cols().max(self.small.rows()) as f64 * 0.25) as i32;
-        opencv::imgproc::hough_lines(&self.edges, &mut self.lines, 1.0, std::f64::consts::PI / 720.0, min_votes.max(10), 0.0, 0.0, 0.0, std::f64::consts::PI)?;
         self.cand.clear();
-        for l in self.lines.iter().take(MAX_CANDIDATE_LINES) {
-            // Cannot fail: `take` keeps within the capacity.
-            let _ = self.cand.push(Line { rho: l[0] as f64 / scale, theta: l[1] as f64 });
+        for (rho, theta) in self.hough.lines(&self.edges, std::f64::consts::PI / 720.0, min_votes.max(10), MAX_CANDIDATE_LINES)? {
+            // Cannot fail: at most MAX_CANDIDATE_LINES.
+            let _ = self.cand.push(Line { rho: rho / scale, theta });
         }
         let max_gap = grey.rows().max(grey.cols()) as f64 * 0.5;
         let img = Gray::of(grey)?;
@@ -173,7 +173,7 @@ impl Locator {
             let (consistency, steps) = support(&img, band, &mut self.support);
             if consistency >= 0.6 && steps >= MIN_STEP_FRACTION {
                 widest.get_or_insert(width);
-                if best.is_none_or(|(bs, bi)| steps.total_cmp(&bs).then(width.total_cmp(&(2.0 * self.pairs[bi].half_width_px))).then(i.cmp(&bi)).is_gt()) {
+                if best.map_or(true, |(bs, bi)| steps.total_cmp(&bs).then(width.total_cmp(&(2.0 * self.pairs[bi].half_width_px))).then(i.cmp(&bi)).is_gt()) {
                     best = Some((steps, i));
                 }
             }

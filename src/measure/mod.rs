@@ -5,6 +5,7 @@ pub mod annotate;
 mod attempt;
 pub mod cylinder;
 pub mod edges;
+mod hough;
 pub mod locate;
 mod run;
 pub mod texture;

@@ -1,0 +1,149 @@
+//! The locator's standard Hough transform: the lines OpenCV 4.6's `HoughLines` finds (ρ step
+//! 1 px, θ over [0, π), no multi-scale), bit for bit, at about half its cost on dense edges.
+//!
+//! OpenCV votes pixel by pixel across all angles, one accumulator row after another; here the
+//! votes go angle by angle over a list of the edge pixels, the row in use stays in cache, the
+//! cells of eight pixels are computed together (they vectorise) and the increments are spread
+//! over copies of the row (neighbouring pixels vote for one cell, and increments of one cell wait
+//! on each other). The sine and cosine tables, the rounding, the local-maximum test and the order
+//! of the lines are OpenCV's (modules/imgproc/src/hough.cpp, `HoughLinesStandard`).
+
+use opencv::core::Mat;
+use opencv::prelude::*;
+
+/// Buffers of [`Hough::lines`], reused from one image to the next.
+#[derive(Default)]
+pub struct Hough {
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    accum: Vec<i32>,
+    peaks: Vec<(i32, usize)>,
+    split: Vec<i32>,
+}
+
+impl Hough {
+    /// The `max_lines` strongest lines (ρ px, θ rad) of an 8-bit edge image at θ steps of
+    /// `theta_step` over [0, π), with more than `threshold` votes, most votes first.
+    pub fn lines(&mut self, edges: &Mat, theta_step: f64, threshold: i32, max_lines: usize) -> opencv::Result<impl Iterator<Item = (f64, f64)> + '_> {
+        let (w, h) = (edges.cols() as usize, edges.rows() as usize);
+        let data = edges.data_bytes()?;
+        self.xs.clear();
+        self.ys.clear();
+        for (i, row) in data.chunks_exact(w.max(1)).take(h).enumerate() {
+            for (j, _) in row.iter().enumerate().filter(|(_, &v)| v != 0) {
+                self.xs.push(j as f32);
+                self.ys.push(i as f32);
+            }
+        }
+        let step = theta_step as f32;
+        let numangle = angle_count(theta_step);
+        let numrho = 2 * (w + h) + 1;
+        let stride = numrho + 2;
+        self.accum.clear();
+        self.accum.resize((numangle + 2) * stride, 0);
+        // OpenCV sums the angle in single precision and takes sin and cos in double.
+        let mut ang = 0.0f32;
+        let off = (w + h) as i32 + 1;
+        for n in 0..numangle {
+            let (s, c) = ((ang as f64).sin() as f32, (ang as f64).cos() as f32);
+            ang += step;
+            // Neighbouring pixels often vote for one cell: spread over SPLIT copies of the row,
+            // the increments do not wait on one another.
+            self.split.clear();
+            self.split.resize(SPLIT * stride, 0);
+            let mut cells = [0i32; LANES];
+            let (xs, ys) = (self.xs.chunks_exact(LANES), self.ys.chunks_exact(LANES));
+            let (rest_x, rest_y) = (xs.remainder(), ys.remainder());
+            for (cx, cy) in xs.zip(ys) {
+                for ((cell, &x), &y) in cells.iter_mut().zip(cx).zip(cy) {
+                    *cell = round_ties_even(x * c + y * s) + off;
+                }
+                for (k, &cell) in cells.iter().enumerate() {
+                    self.split[(k % SPLIT) * stride + cell as usize] += 1;
+                }
+            }
+            for (&x, &y) in rest_x.iter().zip(rest_y) {
+                self.split[(round_ties_even(x * c + y * s) + off) as usize] += 1;
+            }
+            let row = &mut self.accum[(n + 1) * stride..(n + 2) * stride];
+            for (i, v) in row.iter_mut().enumerate() {
+                *v = (0..SPLIT).map(|k| self.split[k * stride + i]).sum();
+            }
+        }
+        self.peaks.clear();
+        let a = &self.accum;
+        for n in 0..numangle {
+            for r in 0..numrho {
+                let base = (n + 1) * stride + r + 1;
+                let v = a[base];
+                if v > threshold && v > a[base - 1] && v >= a[base + 1] && v > a[base - stride] && v >= a[base + stride] {
+                    self.peaks.push((v, base));
+                }
+            }
+        }
+        // Most votes first, ties by index (angle, then distance), as OpenCV sorts.
+        let key = |p: &(i32, usize), q: &(i32, usize)| q.0.cmp(&p.0).then(p.1.cmp(&q.1));
+        let keep = max_lines.min(self.peaks.len());
+        if keep > 0 && keep < self.peaks.len() {
+            self.peaks.select_nth_unstable_by(keep - 1, key);
+        }
+        self.peaks[..keep].sort_unstable_by(key);
+        Ok(self.peaks[..keep].iter().map(move |&(_, base)| {
+            let (n, r) = (base / stride - 1, base % stride - 1);
+            let rho = r as f32 - (numrho - 1) as f32 * 0.5;
+            (rho as f64, (n as f32 * step) as f64)
+        }))
+    }
+}
+
+/// Pixels whose cells are computed together (a vector's worth, or two).
+const LANES: usize = 8;
+/// Copies of an accumulator row the votes are spread over.
+const SPLIT: usize = 4;
+
+/// cvRound of a float: to nearest, ties to even. Adding 1.5·2²³ leaves no fraction bits, so
+/// the FPU's own rounding does it and the integer is in the low bits: two instructions that
+/// vectorise (`f32::round_ties_even` is a library call without SSE4.1, `as i32` saturates).
+/// Exact for |v| < 2²²; here |v| is at most the image's width plus height.
+fn round_ties_even(v: f32) -> i32 {
+    const MAGIC: f32 = 12_582_912.0;
+    (v + MAGIC).to_bits() as i32 - MAGIC.to_bits() as i32
+}
+
+/// OpenCV's angle count over [0, π]: the last angle is dropped when it is π itself.
+fn angle_count(theta_step: f64) -> usize {
+    let step = theta_step as f32 as f64;
+    let n = (std::f64::consts::PI / step).floor() as usize + 1;
+    if n > 1 && (std::f64::consts::PI - (n - 1) as f64 * step).abs() < step / 2.0 { n - 1 } else { n }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{Scalar, Vec2f, Vector, CV_8UC1};
+
+    /// The same lines as OpenCV's `HoughLines`, bit for bit, on scattered edges with a few lines.
+    #[test]
+    fn same_lines_as_opencv() {
+        let (w, h) = (320, 200);
+        let mut img = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0)).unwrap();
+        let mut seed = 12345u64;
+        for y in 0..h {
+            for x in 0..w {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let on_line = (y - x / 3 - 40).abs() < 1 || (y - 150 + x / 7).abs() < 1 || x == 200;
+                if on_line || (seed >> 59) == 0 {
+                    *img.at_2d_mut::<u8>(y, x).unwrap() = 255;
+                }
+            }
+        }
+        let step = std::f64::consts::PI / 720.0;
+        let mut want = Vector::<Vec2f>::new();
+        opencv::imgproc::hough_lines(&img, &mut want, 1.0, step, 40, 0.0, 0.0, 0.0, std::f64::consts::PI).unwrap();
+        let want: Vec<(f64, f64)> = want.iter().take(60).map(|l| (l[0] as f64, l[1] as f64)).collect();
+        let mut hough = Hough::default();
+        let got: Vec<(f64, f64)> = hough.lines(&img, step, 40, 60).unwrap().collect();
+        assert!(want.len() >= 10, "{} lines", want.len());
+        assert_eq!(got, want);
+    }
+}
