@@ -44,30 +44,39 @@ impl Hough {
         // OpenCV sums the angle in single precision and takes sin and cos in double.
         let mut ang = 0.0f32;
         let off = (w + h) as i32 + 1;
+        // Neighbouring pixels often vote for one cell, and increments of one cell wait on each
+        // other: the votes are spread over four copies of the row, summed (and zeroed) after
+        // each angle.
+        self.split.clear();
+        self.split.resize(4 * stride, 0);
+        let (r0, rest) = self.split.split_at_mut(stride);
+        let (r1, rest) = rest.split_at_mut(stride);
+        let (r2, r3) = rest.split_at_mut(stride);
         for n in 0..numangle {
             let (s, c) = ((ang as f64).sin() as f32, (ang as f64).cos() as f32);
             ang += step;
-            // Neighbouring pixels often vote for one cell: spread over SPLIT copies of the row,
-            // the increments do not wait on one another.
-            self.split.clear();
-            self.split.resize(SPLIT * stride, 0);
-            let mut cells = [0i32; LANES];
+            let cell = |x: f32, y: f32| (round_ties_even(x * c + y * s) + off) as usize;
             let (xs, ys) = (self.xs.chunks_exact(LANES), self.ys.chunks_exact(LANES));
             let (rest_x, rest_y) = (xs.remainder(), ys.remainder());
+            let mut cells = [0usize; LANES];
             for (cx, cy) in xs.zip(ys) {
-                for ((cell, &x), &y) in cells.iter_mut().zip(cx).zip(cy) {
-                    *cell = round_ties_even(x * c + y * s) + off;
+                for ((v, &x), &y) in cells.iter_mut().zip(cx).zip(cy) {
+                    *v = cell(x, y);
                 }
-                for (k, &cell) in cells.iter().enumerate() {
-                    self.split[(k % SPLIT) * stride + cell as usize] += 1;
+                for q in cells.chunks_exact(4) {
+                    r0[q[0]] += 1;
+                    r1[q[1]] += 1;
+                    r2[q[2]] += 1;
+                    r3[q[3]] += 1;
                 }
             }
             for (&x, &y) in rest_x.iter().zip(rest_y) {
-                self.split[(round_ties_even(x * c + y * s) + off) as usize] += 1;
+                r0[cell(x, y)] += 1;
             }
             let row = &mut self.accum[(n + 1) * stride..(n + 2) * stride];
-            for (i, v) in row.iter_mut().enumerate() {
-                *v = (0..SPLIT).map(|k| self.split[k * stride + i]).sum();
+            for ((((v, a), b), c), d) in row.iter_mut().zip(r0.iter_mut()).zip(r1.iter_mut()).zip(r2.iter_mut()).zip(r3.iter_mut()) {
+                *v = *a + *b + *c + *d;
+                (*a, *b, *c, *d) = (0, 0, 0, 0);
             }
         }
         self.peaks.clear();
@@ -96,10 +105,8 @@ impl Hough {
     }
 }
 
-/// Pixels whose cells are computed together (a vector's worth, or two).
+/// Pixels whose cells are computed together (a vector's worth, or two; a multiple of 4).
 const LANES: usize = 8;
-/// Copies of an accumulator row the votes are spread over.
-const SPLIT: usize = 4;
 
 /// cvRound of a float: to nearest, ties to even. Adding 1.5·2²³ leaves no fraction bits, so
 /// the FPU's own rounding does it and the integer is in the low bits: two instructions that
