@@ -3,7 +3,7 @@
 //!
 //! OpenCV votes pixel by pixel across all angles, one accumulator row after another; here the
 //! votes go angle by angle over a list of the edge pixels, the row in use stays in cache, the
-//! cells of eight pixels are computed together (they vectorise) and the increments are spread
+//! cells of all pixels are computed in one loop (it vectorises) and the increments are spread
 //! over copies of the row (neighbouring pixels vote for one cell, and increments of one cell wait
 //! on each other). The sine and cosine tables, the rounding, the local-maximum test and the order
 //! of the lines are OpenCV's (modules/imgproc/src/hough.cpp, `HoughLinesStandard`).
@@ -19,6 +19,7 @@ pub struct Hough {
     accum: Vec<i32>,
     peaks: Vec<(i32, usize)>,
     split: Vec<i32>,
+    cells: Vec<u32>,
 }
 
 impl Hough {
@@ -49,29 +50,27 @@ impl Hough {
         // each angle.
         self.split.clear();
         self.split.resize(4 * stride, 0);
+        self.cells.clear();
+        self.cells.resize(self.xs.len(), 0);
         let (r0, rest) = self.split.split_at_mut(stride);
         let (r1, rest) = rest.split_at_mut(stride);
         let (r2, r3) = rest.split_at_mut(stride);
         for n in 0..numangle {
             let (s, c) = ((ang as f64).sin() as f32, (ang as f64).cos() as f32);
             ang += step;
-            let cell = |x: f32, y: f32| (round_ties_even(x * c + y * s) + off) as usize;
-            let (xs, ys) = (self.xs.chunks_exact(LANES), self.ys.chunks_exact(LANES));
-            let (rest_x, rest_y) = (xs.remainder(), ys.remainder());
-            let mut cells = [0usize; LANES];
-            for (cx, cy) in xs.zip(ys) {
-                for ((v, &x), &y) in cells.iter_mut().zip(cx).zip(cy) {
-                    *v = cell(x, y);
-                }
-                for q in cells.chunks_exact(4) {
-                    r0[q[0]] += 1;
-                    r1[q[1]] += 1;
-                    r2[q[2]] += 1;
-                    r3[q[3]] += 1;
-                }
+            // The cells first, in a loop of their own (it vectorises), then the votes.
+            for ((v, &x), &y) in self.cells.iter_mut().zip(&self.xs).zip(&self.ys) {
+                *v = (round_ties_even(x * c + y * s) + off) as u32;
             }
-            for (&x, &y) in rest_x.iter().zip(rest_y) {
-                r0[cell(x, y)] += 1;
+            let quads = self.cells.chunks_exact(4);
+            for &v in quads.remainder() {
+                r0[v as usize] += 1;
+            }
+            for q in quads {
+                r0[q[0] as usize] += 1;
+                r1[q[1] as usize] += 1;
+                r2[q[2] as usize] += 1;
+                r3[q[3] as usize] += 1;
             }
             let row = &mut self.accum[(n + 1) * stride..(n + 2) * stride];
             for ((((v, a), b), c), d) in row.iter_mut().zip(r0.iter_mut()).zip(r1.iter_mut()).zip(r2.iter_mut()).zip(r3.iter_mut()) {
@@ -105,8 +104,6 @@ impl Hough {
     }
 }
 
-/// Pixels whose cells are computed together (a vector's worth, or two; a multiple of 4).
-const LANES: usize = 8;
 
 /// cvRound of a float: to nearest, ties to even. Adding 1.5·2²³ leaves no fraction bits, so
 /// the FPU's own rounding does it and the integer is in the low bits: two instructions that
