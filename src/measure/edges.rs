@@ -169,7 +169,7 @@ fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outwar
     let mut best: Option<(f64, isize)> = None;
     for k in lo..=hi {
         let Some(g) = grad(k) else { continue };
-        if best.is_none_or(|b| g.abs() > b.0.abs()) {
+        if best.map_or(true, |b| g.abs() > b.0.abs()) {
             best = Some((g, k));
         }
     }
