@@ -104,10 +104,7 @@ impl Chain {
             self.timings.rectify_ms = crate::pipeline::ms_since(t);
         }
         let t = Instant::now();
-        let (rl, rr) = match (&self.pipeline, self.by_pipeline) {
-            (Some(p), true) => p.rectified(),
-            _ => (&self.rect[0], &self.rect[1]),
-        };
+        let (rl, rr) = rectified_of(&self.pipeline, self.by_pipeline, &self.rect);
         let m = measure_rectified(&mut self.measure, rect, rl, rr, &self.kept, cfg, &mut self.details);
         self.timings.measure_ms = crate::pipeline::ms_since(t);
         self.timings.total_ms = crate::pipeline::ms_since(t0);
@@ -116,10 +113,7 @@ impl Chain {
 
     /// The rectified pair the last measurement used.
     pub fn rectified(&self) -> (&Mat, &Mat) {
-        match (&self.pipeline, self.by_pipeline) {
-            (Some(p), true) => p.rectified(),
-            _ => (&self.rect[0], &self.rect[1]),
-        }
+        rectified_of(&self.pipeline, self.by_pipeline, &self.rect)
     }
 
     /// What the last measurement found (bands, edges, texture, fit).
@@ -140,5 +134,14 @@ impl Chain {
     /// Stage times of the last pair.
     pub fn timings(&self) -> &ChainTimings {
         &self.timings
+    }
+}
+
+/// The pipeline's rectified pair when it did the remap, else the chain's own (a free function so
+/// that `run` can borrow it beside the measurement's workspace).
+fn rectified_of<'a>(pipeline: &'a Option<Pipeline>, by_pipeline: bool, own: &'a [Mat; 2]) -> (&'a Mat, &'a Mat) {
+    match (pipeline, by_pipeline) {
+        (Some(p), true) => p.rectified(),
+        _ => (&own[0], &own[1]),
     }
 }

@@ -214,11 +214,7 @@ fn robust_line(pts: &[(f64, f64)], ds: &mut Vec<f64>, keep: &mut Vec<(f64, f64)>
             return None;
         }
         let n = keep.len() as f64;
-        let (ms, md) = keep.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-        let (ms, md) = (ms / n, md / n);
-        let sss: f64 = keep.iter().map(|p| (p.0 - ms).powi(2)).sum();
-        let beta = if sss > 1e-9 { keep.iter().map(|p| (p.0 - ms) * (p.1 - md)).sum::<f64>() / sss } else { 0.0 };
-        let alpha = md - beta * ms;
+        let (alpha, beta) = line_fit(keep);
         keep.retain(|p| (p.1 - (alpha + beta * p.0)).abs() < 3.0);
         if keep.len() as f64 == n {
             return Some((alpha, beta));
@@ -267,13 +263,15 @@ pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool,
 }
 
 fn least_squares(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
-    if pts.len() < 5 {
-        return None;
-    }
+    (pts.len() >= 5).then(|| line_fit(pts))
+}
+
+/// Least-squares line y = α + β·x through `pts` (β = 0 when the x are all equal).
+fn line_fit(pts: &[(f64, f64)]) -> (f64, f64) {
     let n = pts.len() as f64;
     let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
     let (mx, my) = (mx / n, my / n);
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let beta = if sxx > 1e-9 { pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx } else { 0.0 };
-    Some((my - beta * mx, beta))
+    (my - beta * mx, beta)
 }
