@@ -52,6 +52,11 @@ pub struct FeatureConfig {
     pub orb_sift_size_px: f32,
     /// ORB key points closer than this to a SIFT key point are dropped as duplicates (px). Default 1.5.
     pub duplicate_px: f32,
+    /// Detect and describe on a copy of the image resized by this factor, key points mapped back
+    /// (unitless, 0.25–1). SIFT doubles its input first, so 0.5 skips that finest octave: about a
+    /// quarter of the time and of the scale space's memory, a quarter of the key points (lab
+    /// pairs: 106 instead of 482, precision unchanged). Default 1 (a board's knob for a slow box).
+    pub detect_scale: f64,
 }
 
 impl Default for FeatureConfig {
@@ -69,6 +74,7 @@ impl Default for FeatureConfig {
             sift_describes_all: false,
             orb_sift_size_px: 12.0,
             duplicate_px: 1.5,
+            detect_scale: 1.0,
         }
     }
 }
@@ -89,7 +95,8 @@ impl FeatureConfig {
         check_range("features.sift_edge_threshold", self.sift_edge_threshold, 1.0, 100.0)?;
         check_range("features.max_per_image", self.max_per_image as f64, 1.0, 100_000.0)?;
         check_range("features.orb_sift_size_px", self.orb_sift_size_px as f64, 1.0, 200.0)?;
-        check_range("features.duplicate_px", self.duplicate_px as f64, 0.0, 50.0)
+        check_range("features.duplicate_px", self.duplicate_px as f64, 0.0, 50.0)?;
+        check_range("features.detect_scale", self.detect_scale, 0.25, 1.0)
     }
 
     fn runs_orb(&self) -> bool {
@@ -144,6 +151,10 @@ pub struct Features {
     orb: Option<(Ptr<ORB>, (i32, i32, i32, u64))>,
     sift: Option<(Ptr<SIFT>, (u64, u64))>,
     sorted: Vec<(f32, f32)>,
+    order: Vec<(f32, usize)>,
+    kept_desc: Mat,
+    small: Mat,
+    small_mask: Mat,
 }
 
 /// Appends to `dst` the key points of `src` farther than `min_px` from every point of `dst`,
@@ -191,6 +202,33 @@ impl Features {
         if !cfg.enabled || grey.rows() < 16 || grey.cols() < 16 {
             return Ok(());
         }
+        let ds = cfg.detect_scale;
+        if (ds - 1.0).abs() > 1e-9 {
+            let size = core::Size::new(((grey.cols() as f64 * ds).round() as i32).max(1), ((grey.rows() as f64 * ds).round() as i32).max(1));
+            let mut small = std::mem::take(&mut self.small);
+            let mut small_mask = std::mem::take(&mut self.small_mask);
+            opencv::imgproc::resize(grey, &mut small, size, 0.0, 0.0, opencv::imgproc::INTER_AREA)?;
+            let has_mask = !mask.empty();
+            if has_mask {
+                opencv::imgproc::resize(mask, &mut small_mask, size, 0.0, 0.0, opencv::imgproc::INTER_NEAREST)?;
+            }
+            let one = FeatureConfig { detect_scale: 1.0, ..cfg.clone() };
+            let r = self.detect(&one, &small, has_mask.then_some(&small_mask), (0, 0), out);
+            self.small = small;
+            self.small_mask = small_mask;
+            r?;
+            let (sx, sy) = (grey.cols() as f32 / size.width as f32, grey.rows() as f32 / size.height as f32);
+            for kps in [&mut out.orb_kp, &mut out.sift_kp] {
+                for i in 0..kps.len() {
+                    let mut k = kps.get(i)?;
+                    let p = k.pt();
+                    k.set_pt(core::Point2f::new((p.x + 0.5) * sx - 0.5, (p.y + 0.5) * sy - 0.5));
+                    k.set_size(k.size() * sx);
+                    kps.set(i, k)?;
+                }
+            }
+            return finish(out, offset);
+        }
         let cap = cfg.max_per_image.max(1);
         let orb_cap = if cfg.runs_sift() { (cap / 2).max(1) } else { cap };
         if cfg.runs_orb() {
@@ -213,8 +251,18 @@ impl Features {
                 self.sift = Some((SIFT::create(0, 3, cfg.sift_contrast_threshold, cfg.sift_edge_threshold, 1.6)?, key));
             }
             if let Some((sift, _)) = self.sift.as_mut() {
-                sift.detect(grey, &mut out.sift_kp, mask)?;
                 let room = (cap - out.orb_kp.len() as i32).max(0);
+                if !cfg.sift_describes_all {
+                    // One scale space for both: `detect` then `compute` builds it twice (a third of
+                    // the stage). OpenCV's own `nfeatures` cap would apply before the mask, so the
+                    // cap is ours, after it.
+                    sift.detect_and_compute(grey, mask, &mut out.sift_kp, &mut out.sift_desc, false)?;
+                    if out.sift_kp.len() as i32 > room {
+                        self.retain_strongest(room as usize, &mut out.sift_kp, &mut out.sift_desc)?;
+                    }
+                    return finish(out, offset);
+                }
+                sift.detect(grey, &mut out.sift_kp, mask)?;
                 if out.sift_kp.len() as i32 > room {
                     KeyPointsFilter::retain_best(&mut out.sift_kp, room)?;
                     // retain_best keeps ties at the cut: enforce the cap exactly.
@@ -231,13 +279,40 @@ impl Features {
                 }
             }
         }
-        let (dx, dy) = (offset.0 as f32, offset.1 as f32);
-        if dx != 0.0 || dy != 0.0 {
-            shift(&mut out.orb_kp, dx, dy)?;
-            shift(&mut out.sift_kp, dx, dy)?;
+        finish(out, offset)
+    }
+
+    /// Keeps the `n` key points of strongest response (ties: the earlier one) with their
+    /// descriptor rows, in their original order.
+    fn retain_strongest(&mut self, n: usize, kps: &mut Vector<KeyPoint>, desc: &mut Mat) -> Result<(), PipelineError> {
+        let order = &mut self.order;
+        order.clear();
+        order.extend(kps.iter().enumerate().map(|(i, k)| (k.response(), i)));
+        order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        order.truncate(n);
+        order.sort_by_key(|&(_, i)| i);
+        if self.kept_desc.rows() != n as i32 || self.kept_desc.cols() != desc.cols() || self.kept_desc.typ() != desc.typ() {
+            self.kept_desc = Mat::new_rows_cols_with_default(n as i32, desc.cols(), desc.typ(), core::Scalar::all(0.0))?;
         }
+        let mut kept = Vector::<KeyPoint>::with_capacity(n);
+        for (row, &(_, i)) in order.iter().enumerate() {
+            kept.push(kps.get(i)?);
+            desc.row(i as i32)?.copy_to(&mut self.kept_desc.row_mut(row as i32)?)?;
+        }
+        *kps = kept;
+        std::mem::swap(desc, &mut self.kept_desc);
         Ok(())
     }
+}
+
+/// Moves the key points by the ROI's origin into working-image pixels.
+fn finish(out: &mut FeatureSet, offset: (i32, i32)) -> Result<(), PipelineError> {
+    let (dx, dy) = (offset.0 as f32, offset.1 as f32);
+    if dx != 0.0 || dy != 0.0 {
+        shift(&mut out.orb_kp, dx, dy)?;
+        shift(&mut out.sift_kp, dx, dy)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -269,5 +344,75 @@ mod tests {
         assert!(pts.iter().any(|p| p.2), "no ORB point kept");
         let close = pts.iter().enumerate().flat_map(|(i, a)| pts[i + 1..].iter().map(move |b| ((a.0 - b.0).hypot(a.1 - b.1), a.2 != b.2))).filter(|&(d, mixed)| mixed && d < 1.4).count();
         assert_eq!(close, 0, "ORB points duplicating SIFT points");
+    }
+
+    /// A textured image shifted right by `dx` px (the uncovered strip repeats the first column).
+    fn shifted(img: &Mat, dx: i32) -> Mat {
+        let mut out = img.clone();
+        for y in 0..img.rows() {
+            for x in 0..img.cols() {
+                *out.at_2d_mut::<u8>(y, x).unwrap() = *img.at_2d::<u8>(y, (x - dx).max(0)).unwrap();
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn detect_and_compute_equals_detect_then_compute() {
+        // One scale space for detection and description gives the same points and descriptors as
+        // OpenCV's two calls (under the cap).
+        let img = super::super::enhance::msr::tests::texture(240, 160);
+        let cfg = FeatureConfig::default();
+        let mut f = Features::default();
+        let mut set = FeatureSet::default();
+        f.detect(&cfg, &img, None, (0, 0), &mut set).unwrap();
+        let mut sift = SIFT::create(0, 3, cfg.sift_contrast_threshold, cfg.sift_edge_threshold, 1.6).unwrap();
+        let (mut kp, mut desc) = (Vector::<KeyPoint>::new(), Mat::default());
+        sift.detect(&img, &mut kp, &Mat::default()).unwrap();
+        sift.compute(&img, &mut kp, &mut desc).unwrap();
+        assert!(kp.len() > 20 && kp.len() < cfg.max_per_image as usize, "{}", kp.len());
+        assert_eq!(set.sift_kp.len(), kp.len());
+        for (a, b) in set.sift_kp.iter().zip(kp.iter()) {
+            assert_eq!((a.pt().x, a.pt().y, a.size(), a.angle()), (b.pt().x, b.pt().y, b.size(), b.angle()));
+        }
+        let diff = opencv::core::norm2(&set.sift_desc, &desc, opencv::core::NORM_INF, &Mat::default()).unwrap();
+        assert_eq!(diff, 0.0);
+        // Over the cap: the strongest kept, with their own descriptor rows.
+        let capped = FeatureConfig { max_per_image: 10, ..cfg.clone() };
+        f.detect(&capped, &img, None, (0, 0), &mut set).unwrap();
+        assert_eq!((set.sift_kp.len(), set.sift_desc.rows()), (10, 10));
+        let mut responses: Vec<f32> = kp.iter().map(|k| k.response()).collect();
+        responses.sort_by(|a, b| b.total_cmp(a));
+        for (row, k) in set.sift_kp.iter().enumerate() {
+            assert!(k.response() >= responses[9], "weak point kept");
+            let i = kp.iter().position(|q| q.pt() == k.pt() && q.angle() == k.angle()).unwrap();
+            let d = opencv::core::norm2(&set.sift_desc.row(row as i32).unwrap(), &desc.row(i as i32).unwrap(), opencv::core::NORM_INF, &Mat::default()).unwrap();
+            assert_eq!(d, 0.0, "descriptor row {row} is not its key point's");
+        }
+    }
+
+    #[test]
+    fn detect_scale_maps_points_back() {
+        // Detected at half size, the points are in full-size pixels: an image moved by 8 px
+        // (4 px at half size, so the same pixels) gives the same points moved by 8 px.
+        let img = super::super::enhance::msr::tests::texture(320, 200);
+        let moved = shifted(&img, 8);
+        let cfg = FeatureConfig { detect_scale: 0.5, ..FeatureConfig::default() };
+        let mut f = Features::default();
+        let (mut a, mut b) = (FeatureSet::default(), FeatureSet::default());
+        f.detect(&cfg, &img, None, (0, 0), &mut a).unwrap();
+        f.detect(&cfg, &moved, None, (0, 0), &mut b).unwrap();
+        assert!(a.len() > 10, "{}", a.len());
+        let (mut found, mut inside) = (0, 0);
+        for k in a.sift_kp.iter().filter(|k| k.pt().x > 24.0 && k.pt().x < 290.0) {
+            inside += 1;
+            let (x, y) = (k.pt().x + 8.0, k.pt().y);
+            if b.sift_kp.iter().any(|q| (q.pt().x - x).abs() < 0.05 && (q.pt().y - y).abs() < 0.05) {
+                found += 1;
+            }
+        }
+        assert!(inside > 10 && found * 10 >= inside * 9, "{found} of {inside} points moved with the image");
+        assert!(a.sift_kp.iter().all(|k| k.pt().x >= -0.5 && k.pt().x < 320.0 && k.pt().y >= -0.5 && k.pt().y < 200.0 && k.size() > 3.0));
+        assert!(FeatureConfig { detect_scale: 0.1, ..FeatureConfig::default() }.validate().is_err());
     }
 }
