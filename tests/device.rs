@@ -225,6 +225,8 @@ fn steady(warm_up: usize, runs: usize, mut f: impl FnMut()) -> Vec<u64> {
 /// in HoughLines, about 25 the `opencv` crate's `_InputArray`/`_OutputArray` argument wrappers —
 /// none outliving its call: peak heap and bytes still held at exit were the same after 5 and after
 /// 55 measurements. The soak tests below show resident memory flat over hundreds of cycles.
+/// The sim board runs the chain on two lanes: the engine cycle's count is the calling thread's;
+/// the worker lane runs the measurement's trace, whose share is the `measure_rectified` count.
 #[test]
 fn steady_state_allocations_per_measurement() {
     let dir = small_scenes("device-alloc");
@@ -299,6 +301,42 @@ fn steady_state_allocations_per_pipeline_run() {
         eprintln!("{name}: Pipeline::run_into {counts:?} Rust heap allocations, {} of {} matches kept", out.kept_count(), out.matches.len());
         assert!(out.kept_count() > 50, "{name}: the pipeline matches ({} kept)", out.kept_count());
         assert!(counts.iter().all(|&n| n == 0), "{name}: Pipeline::run_into must not allocate in steady state: {counts:?} per pair");
+    }
+}
+
+/// Two lanes (the measurement's trace on a worker thread beside the pipeline) give the results
+/// of one lane exactly: number, quality, the kept matches handed to the fit, the texture matches.
+#[test]
+fn two_lanes_measure_exactly_as_one() {
+    use icesight::device::Chain;
+    use icesight::pipeline::Method;
+    use opencv::prelude::*;
+    for scene in ["lab-1", "lab-2-raw-dim"] {
+        let pair = crate::common::fixtures().join(scene);
+        let read = |f: &str| opencv::imgcodecs::imread(pair.join(f), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+        let (left, right) = (read("left.png"), read("right.png"));
+        let calib = icesight::calib::StereoCalib::load(&pair.join("calib.yml")).expect("calib");
+        let rect = icesight::stereo::Rectifier::new(&calib, left.cols() as u32, left.rows() as u32).expect("rect");
+        let cfg = icesight::measure::MeasureConfig::default();
+        for method in [Some(Method::Icesight), Some(Method::Orb), None] {
+            let chain = |lanes| match method {
+                Some(m) => Chain::for_method(m).expect("chain").with_lanes(lanes),
+                None => Chain::new(None, None).expect("chain").with_lanes(lanes),
+            };
+            let (mut one, mut two) = (chain(1), chain(2));
+            assert_eq!((one.lanes(), two.lanes()), (1, 2));
+            for run in 0..2 {
+                let (a, b) = (one.run(&rect, &left, &right, &cfg), two.run(&rect, &left, &right, &cfg));
+                let what = format!("{scene} {method:?} run {run}");
+                assert_eq!(a, b, "{what}");
+                assert_eq!(one.kept_rectified(), two.kept_rectified(), "{what}");
+                assert_eq!(one.details().texture, two.details().texture, "{what}");
+                assert_eq!(one.matches().matches.len(), two.matches().matches.len(), "{what}");
+                if method == Some(Method::Icesight) && a.quality == Quality::Ok {
+                    assert!(!one.kept_rectified().is_empty(), "{what}: the pipeline's matches reach the fit");
+                }
+            }
+        }
     }
 }
 

@@ -190,7 +190,9 @@ pub struct BoardInfo {
     /// RAM the application may use (MB); the image buffers are sized to fit in it.
     pub memory_budget_mb: u32,
     /// Passed to `cv::setNumThreads` (threads): -1 = OpenCV's default (all cores), 0 = no
-    /// parallel backend, N = N threads. Overridden by [`OPENCV_THREADS_ENV`].
+    /// parallel backend, N = N threads. Overridden by [`OPENCV_THREADS_ENV`]. A cap of 2 or more
+    /// (or -1 on a machine with 2 cores or more) also gives the measurement chain its second lane
+    /// ([`crate::device::Lanes`]): the measurement's trace beside the key-point pipeline.
     pub opencv_threads: i32,
 }
 

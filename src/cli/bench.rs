@@ -99,6 +99,7 @@ fn machine() -> serde_json::Value {
         "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         "opencv": opencv::core::get_version_string().unwrap_or_default(),
         "opencv_threads": opencv::core::get_num_threads().unwrap_or(-1),
+        "lanes": crate::device::Lanes::for_threads(opencv::core::get_num_threads().unwrap_or(-1)),
     })
 }
 
@@ -257,11 +258,11 @@ pub fn run(args: &BenchArgs) -> Result<(), CliError> {
     }
     let pairs: Vec<BenchPair> = dirs.iter().map(|d| BenchPair::load(d)).collect::<Result<_, _>>().map_err(|e| CliError::Input(e.to_string()))?;
     let cfg = MeasureConfig::default();
-    let samples = bench::run(&pairs, &methods, args.repeat.max(1), &cfg).map_err(|e| CliError::Internal(e.to_string()))?;
+    let samples = bench::run(&pairs, &methods, args.repeat.max(1), crate::device::Lanes::for_threads(args.threads), &cfg).map_err(|e| CliError::Internal(e.to_string()))?;
     let peak = crate::device::system::peak_rss_bytes().map(|b| b as f64 / 1e6);
     let sim = if args.no_simulate { None } else { simulate_peak_mb() };
     let m = machine();
-    println!("icesight bench: {} pair(s), {} timed run(s) each after a warm-up, {} ({} cores), OpenCV {} with {} thread(s); medians in ms", pairs.len(), args.repeat.max(1), m["cpu"].as_str().unwrap_or("?"), m["cores"], m["opencv"].as_str().unwrap_or("?"), m["opencv_threads"]);
+    println!("icesight bench: {} pair(s), {} timed run(s) each after a warm-up, {} ({} cores), OpenCV {} with {} thread(s), {} lane(s); medians in ms", pairs.len(), args.repeat.max(1), m["cpu"].as_str().unwrap_or("?"), m["cores"], m["opencv"].as_str().unwrap_or("?"), m["opencv_threads"], m["lanes"]);
     for preset in ["lab", "field", "other"] {
         let Some(p) = pairs.iter().find(|p| p.preset == preset) else { continue };
         let (w, h) = p.size();

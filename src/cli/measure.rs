@@ -93,7 +93,8 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
         MeasureMethod::None => Chain::new(None, None),
         MeasureMethod::Pipeline(m) => Chain::for_method(m),
     }
-    .map_err(|e| super::CliError::Internal(e.to_string()))?;
+    .map_err(|e| super::CliError::Internal(e.to_string()))?
+    .with_lanes(crate::device::Lanes::for_threads(-1));
     let rect = Rectifier::new(&calib, left.cols() as u32, left.rows() as u32).ok();
     let m = match &rect {
         Some(rect) => chain.run(rect, &left, &right, &cfg),

@@ -1,26 +1,33 @@
 //! One measurement from an input pair: rectify → key-point pipeline → measurement, as the loop,
-//! `icesight measure --method` and `icesight bench` run it. The frame is remapped once: the
-//! `icesight` method rectifies inside the pipeline and the measurement works on those images;
-//! a method that matches raw images (the paper's homography) is followed by one remap.
+//! `icesight measure --method` and `icesight bench` run it. The frame is remapped once, by the
+//! chain, and both the pipeline (the `icesight` method; a method that matches raw images, the
+//! paper's homography, gets the raw pair) and the measurement work on that.
+//!
+//! With two [`Lanes`] the work runs side by side: the left and right remaps, then the
+//! measurement's image-only part (locate, edges, texture: [`trace_rectified`]) on the worker
+//! while the pipeline runs here; only the cylinder fit ([`finish_rectified`]) waits for the
+//! pipeline's matches. The results are those of one lane, bit for bit.
 //!
 //! The pipeline's kept matches enter the cylinder fit as extra surface points (only those inside
 //! the conductor's strip count); the measurement's dense correlation along the strip supplies the
 //! rest, so a pipeline that finds nothing degrades the point count, not the number.
 
-use crate::measure::{measure_rectified, Details, MeasureConfig, Measurement, Reason, Workspace};
+use super::lanes::Lanes;
+use crate::measure::{finish_rectified, trace_rectified, Details, MeasureConfig, Measurement, Reason, Workspace};
 use crate::pipeline::{Geometry, MatchResult, Method, Pipeline, PipelineConfig, PipelineError, Timings};
 use crate::stereo::Rectifier;
 use opencv::core::Mat;
 use std::time::Instant;
 
-/// Stage times of one [`Chain::run`] (ms).
+/// Stage times of one [`Chain::run`] (ms). With two lanes the stages overlap: `total_ms` is the
+/// wall time, less than the sum.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ChainTimings {
-    /// The pipeline's stages (its `rectify_ms` is the one remap when the pipeline rectifies).
+    /// The pipeline's stages.
     pub pipeline: Timings,
-    /// The remap done outside the pipeline (methods on raw images, or no pipeline).
+    /// The remap of both images (wall time).
     pub rectify_ms: f64,
-    /// The measurement.
+    /// The measurement (its trace and its fit).
     pub measure_ms: f64,
     /// Everything.
     pub total_ms: f64,
@@ -30,7 +37,7 @@ pub struct ChainTimings {
 pub struct Chain {
     pipeline: Option<Pipeline>,
     rectifies: bool,
-    by_pipeline: bool,
+    lanes: Lanes,
     result: MatchResult,
     kept: Vec<[f64; 4]>,
     rect: [Mat; 2],
@@ -40,8 +47,8 @@ pub struct Chain {
 }
 
 impl Chain {
-    /// A chain running `pipeline` (`None`: the measurement alone, on its own correlation).
-    /// Without a `method` label the pipeline is taken to be an epipolar one (a board's
+    /// A chain running `pipeline` (`None`: the measurement alone, on its own correlation), on
+    /// one lane. Without a `method` label the pipeline is taken to be an epipolar one (a board's
     /// `[pipeline]`, derived from the `icesight` preset) and runs on the rectified pair.
     pub fn new(pipeline: Option<PipelineConfig>, method: Option<Method>) -> Result<Chain, PipelineError> {
         let pipeline = match pipeline {
@@ -57,12 +64,23 @@ impl Chain {
         // Only the epipolar method matches on rectified images; the others fit their model to the
         // raw pair, as the paper does.
         let rectifies = pipeline.is_some() && method.map_or(true, |m| m == Method::Icesight);
-        Ok(Chain { pipeline, rectifies, by_pipeline: false, result: MatchResult::default(), kept: Vec::new(), rect: Default::default(), measure: Workspace::default(), details: Details::default(), timings: ChainTimings::default() })
+        Ok(Chain { pipeline, rectifies, lanes: Lanes::new(1), result: MatchResult::default(), kept: Vec::new(), rect: Default::default(), measure: Workspace::default(), details: Details::default(), timings: ChainTimings::default() })
     }
 
     /// A chain for a named method's preset.
     pub fn for_method(method: Method) -> Result<Chain, PipelineError> {
         Chain::new(Some(PipelineConfig::preset(method)), Some(method))
+    }
+
+    /// The same chain on `n` lanes (2: a worker thread is started and kept; 1: none).
+    pub fn with_lanes(mut self, n: usize) -> Chain {
+        self.lanes = Lanes::new(n);
+        self
+    }
+
+    /// Lanes the chain runs on.
+    pub fn lanes(&self) -> usize {
+        self.lanes.count()
     }
 
     /// Measures one input pair (the size `rect` was built for). Never fails: a pipeline error
@@ -72,48 +90,54 @@ impl Chain {
         self.timings = ChainTimings::default();
         self.kept.clear();
         self.result.clear();
-        self.by_pipeline = false;
-        if let Some(p) = self.pipeline.as_mut() {
-            let geom = if self.rectifies { Geometry::Calibrated(rect) } else { Geometry::Raw };
-            match p.run_into(left, right, &geom, &mut self.result) {
-                Ok(()) => {
-                    self.by_pipeline = self.rectifies;
-                    if self.rectifies {
-                        p.kept_rectified(&mut self.kept);
-                    } else {
-                        self.kept.extend(self.result.kept().map(|m| {
-                            let (xl, yl) = rect.left_to_rectified(m[0], m[1]);
-                            let (xr, yr) = rect.right_to_rectified(m[2], m[3]);
-                            [xl, yl, xr, yr]
-                        }));
-                    }
-                }
-                Err(e) => tracing::warn!("pipeline: {e}"),
-            }
-            self.timings.pipeline = self.result.timings;
+        let lanes = &self.lanes;
+        let [rl, rr] = &mut self.rect;
+        let mut left_done = Ok(());
+        let right_done = lanes.join(|| left_done = rect.remap_eye(true, left, rl), || rect.remap_eye(false, right, rr));
+        self.timings.rectify_ms = crate::pipeline::ms_since(t0);
+        if let Err(e) = left_done.and(right_done) {
+            tracing::warn!("rectification: {e}");
+            self.details.clear();
+            self.timings.total_ms = crate::pipeline::ms_since(t0);
+            return Measurement::invalid(Reason::CalibrationMismatch);
         }
-        if !self.by_pipeline {
-            let t = Instant::now();
-            let [l, r] = &mut self.rect;
-            if let Err(e) = rect.remap_pair(left, right, l, r) {
-                tracing::warn!("rectification: {e}");
-                self.details.clear();
-                self.timings.total_ms = crate::pipeline::ms_since(t0);
-                return Measurement::invalid(Reason::CalibrationMismatch);
+        let (rl, rr) = (&self.rect[0], &self.rect[1]);
+        let (ws, details, result) = (&mut self.measure, &mut self.details, &mut self.result);
+        let mut trace_ms = 0.0;
+        let pipeline_ran = lanes.join(
+            || {
+                let t = Instant::now();
+                trace_rectified(ws, rect, rl, rr, cfg, details);
+                trace_ms = crate::pipeline::ms_since(t);
+            },
+            || {
+                let p = self.pipeline.as_mut()?;
+                let ran = if self.rectifies { p.run_rectified_into(rl, rr, &Geometry::Calibrated(rect), result) } else { p.run_into(left, right, &Geometry::Raw, result) };
+                ran.map_err(|e| tracing::warn!("pipeline: {e}")).ok()
+            },
+        );
+        if let (Some(()), Some(p)) = (pipeline_ran, self.pipeline.as_ref()) {
+            if self.rectifies {
+                p.kept_rectified(&mut self.kept);
+            } else {
+                self.kept.extend(self.result.kept().map(|m| {
+                    let (xl, yl) = rect.left_to_rectified(m[0], m[1]);
+                    let (xr, yr) = rect.right_to_rectified(m[2], m[3]);
+                    [xl, yl, xr, yr]
+                }));
             }
-            self.timings.rectify_ms = crate::pipeline::ms_since(t);
         }
+        self.timings.pipeline = self.result.timings;
         let t = Instant::now();
-        let (rl, rr) = rectified_of(&self.pipeline, self.by_pipeline, &self.rect);
-        let m = measure_rectified(&mut self.measure, rect, rl, rr, &self.kept, cfg, &mut self.details);
-        self.timings.measure_ms = crate::pipeline::ms_since(t);
+        let m = finish_rectified(&mut self.measure, rect, &self.kept, cfg, &mut self.details);
+        self.timings.measure_ms = trace_ms + crate::pipeline::ms_since(t);
         self.timings.total_ms = crate::pipeline::ms_since(t0);
         m
     }
 
     /// The rectified pair the last measurement used.
     pub fn rectified(&self) -> (&Mat, &Mat) {
-        rectified_of(&self.pipeline, self.by_pipeline, &self.rect)
+        (&self.rect[0], &self.rect[1])
     }
 
     /// What the last measurement found (bands, edges, texture, fit).
@@ -134,14 +158,5 @@ impl Chain {
     /// Stage times of the last pair.
     pub fn timings(&self) -> &ChainTimings {
         &self.timings
-    }
-}
-
-/// The pipeline's rectified pair when it did the remap, else the chain's own (a free function so
-/// that `run` can borrow it beside the measurement's workspace).
-fn rectified_of<'a>(pipeline: &'a Option<Pipeline>, by_pipeline: bool, own: &'a [Mat; 2]) -> (&'a Mat, &'a Mat) {
-    match (pipeline, by_pipeline) {
-        (Some(p), true) => p.rectified(),
-        _ => (&own[0], &own[1]),
     }
 }

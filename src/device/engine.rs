@@ -102,7 +102,7 @@ impl Engine {
         let eye = calibs.max_input_size().map_or(cfg.eye_size, |(w, h)| (w * ds, h * ds));
         let work = calibs.max_input_size().unwrap_or((cfg.eye_size.0 / ds, cfg.eye_size.1 / ds));
         let rect = calibs.max_size().unwrap_or(work);
-        let chain = super::Chain::new(cfg.pipeline.clone(), None).map_err(|e| DeviceError::Section { section: "pipeline", message: e.to_string() })?;
+        let chain = super::Chain::new(cfg.pipeline.clone(), None).map_err(|e| DeviceError::Section { section: "pipeline", message: e.to_string() })?.with_lanes(super::Lanes::for_threads(cfg.opencv_threads));
         let ws = Workspace::new(eye, work, rect, ds, cfg.diagnostics_dir.as_deref(), chain)?;
         let now = Instant::now();
         let mut alarm = AlarmMachine::new(cfg.alarm.clone(), 0.0);

@@ -8,6 +8,7 @@
 pub mod annotate;
 mod chain;
 mod engine;
+mod lanes;
 mod runner;
 pub mod source;
 pub mod system;
@@ -15,6 +16,7 @@ mod workspace;
 
 pub use chain::{Chain, ChainTimings};
 pub use engine::{Cycle, Engine, Report, Timings};
+pub use lanes::Lanes;
 pub use runner::{Device, RunSummary};
 pub use workspace::{scale_calibration, Calibrations, Workspace, MAX_CALIBRATIONS};
 

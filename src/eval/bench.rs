@@ -193,14 +193,14 @@ pub fn run_once(p: &BenchPair, method: Method, chain: &mut Chain, cfg: &MeasureC
     })
 }
 
-/// Runs every method `repeat` times on every pair (after one warm-up each), and the floor as
-/// often. Returns the samples, method-major within each pair.
-pub fn run(pairs: &[BenchPair], methods: &[Method], repeat: usize, cfg: &MeasureConfig) -> Result<Vec<Sample>, EvalError> {
+/// Runs every method `repeat` times on every pair (after one warm-up each) on `lanes` lanes, and
+/// the floor as often. Returns the samples, method-major within each pair.
+pub fn run(pairs: &[BenchPair], methods: &[Method], repeat: usize, lanes: usize, cfg: &MeasureConfig) -> Result<Vec<Sample>, EvalError> {
     let mut s = Scratch::default();
     let mut out = Vec::new();
     let mut chains = Vec::new();
     for &m in methods {
-        chains.push((m, Chain::for_method(m)?));
+        chains.push((m, Chain::for_method(m)?.with_lanes(lanes)));
     }
     for p in pairs {
         floor_ms(p, &mut s)?;

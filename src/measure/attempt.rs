@@ -14,7 +14,6 @@ use std::time::Instant;
 
 /// One hypothesis about where the conductor is, measured; `fit` is `None` when it did not hold
 /// up. The slot's lists are reused by the next measurement.
-#[derive(Default)]
 pub(super) struct Attempt {
     pub bands: (Band, Band),
     pub sil_l: Silhouette,
@@ -22,6 +21,22 @@ pub(super) struct Attempt {
     pub texture: Vec<RectMatch>,
     pub fit: Option<CylinderFit>,
     pub stations: usize,
+    /// What [`trace`] left for [`fit`]: the edges and texture held up (with the band refined to
+    /// the edges), or the measurement that says why not.
+    pub traced: Result<Traced, Measurement>,
+}
+
+impl Default for Attempt {
+    fn default() -> Self {
+        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, stations: 0, traced: Err(Measurement::default()) }
+    }
+}
+
+/// A hypothesis whose edges and texture were found, waiting for its cylinder fit.
+#[derive(Clone, Copy)]
+pub(super) struct Traced {
+    refined: Band,
+    left_pair: bool,
 }
 
 /// Buffers shared by the hypotheses: edge, texture and fit scratch, and the surface points.
@@ -58,11 +73,17 @@ fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64
     })
 }
 
-/// Edges, texture and cylinder for one pair of located bands, into `a`; an invalid measurement
-/// when the hypothesis does not hold up (then `a.fit` is `None`).
+/// Edges and texture for one pair of located bands, into `a` (`a.traced`): everything but the
+/// cylinder, which [`fit`] adds once the key-point matches are known.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<(), Measurement> {
+pub(super) fn trace(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) {
     a.fit = None;
+    a.bands = (band_l, band_r);
+    a.traced = trace_inner(gl, gr, band_l, band_r, rect, cfg, s, a, times);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn trace_inner(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<Traced, Measurement> {
     let t1 = Instant::now();
     let ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
     let edges_failed = |stations: usize| Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) };
@@ -83,6 +104,26 @@ pub(super) fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &R
     let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
     let refined = Band::from_edges(sil_l.a.line, sil_l.b.line.aligned_to(&sil_l.a.line));
     correlate(gl, gr, &refined, rect.is_vertical(), d_min, d_max, &TextureParams::default(), &mut s.texture, &mut a.texture);
+    let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &a.texture, &mut s.texture);
+    times.texture_ms += ms(t2);
+    a.stations = stations;
+    if outside.0 > 0.7 || outside.1 > 0.7 {
+        // More conductor beyond a "silhouette": this band is only part of the conductor.
+        return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
+    }
+    Ok(Traced { refined, left_pair })
+}
+
+/// The cylinder of a traced hypothesis from its tangent planes, its texture points and the
+/// `extra` key-point matches inside its band; an invalid measurement when the hypothesis does not
+/// hold up (then `a.fit` is `None`).
+pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<(), Measurement> {
+    a.fit = None;
+    let Traced { refined, left_pair } = a.traced.clone()?;
+    let (band_l, band_r, stations) = (a.bands.0, a.bands.1, a.stations);
+    let enough = |e: &EdgeFit| e.points.len() >= cfg.min_stations;
+    let (sil_l, sil_r) = (&a.sil_l, &a.sil_r);
+    let t3 = Instant::now();
     let points = &mut s.points;
     points.clear();
     points.extend(a.texture.iter().filter_map(|(m, _)| rect.triangulate_rectified((m[0], m[1]), (m[2], m[3]))));
@@ -91,13 +132,6 @@ pub(super) fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &R
             points.extend(rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])));
         }
     }
-    let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &a.texture, &mut s.texture);
-    times.texture_ms += ms(t2);
-    if outside.0 > 0.7 || outside.1 > 0.7 {
-        // More conductor beyond a "silhouette": this band is only part of the conductor.
-        return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
-    }
-    let t3 = Instant::now();
     let centre_r = rect.right_centre_rectified();
     let (points, fit_scratch) = (&s.points, &mut s.fit);
     let mut solve = |range: f64| {
@@ -117,10 +151,10 @@ pub(super) fn attempt(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &R
     times.fit_ms += ms(t3);
     match fit {
         Ok(fit) => {
-            (a.bands, a.fit, a.stations) = ((band_l, band_r), Some(fit), stations);
+            a.fit = Some(fit);
             Ok(())
         }
         Err(FitFailure::TooFewPoints) | Err(FitFailure::Degenerate) if points.len() < cfg.min_points => Err(Measurement { stations_used: stations as u32, matches_used: points.len() as u32, ..Measurement::invalid(Reason::TooFewMatches) }),
-        Err(_) => Err(edges_failed(stations)),
+        Err(_) => Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) }),
     }
 }

@@ -13,7 +13,7 @@ pub mod thickness;
 pub mod thin;
 mod workspace;
 
-pub use run::{measure_rectified, MeasureConfig, MAX_AXIS_DISAGREEMENT_DEG};
+pub use run::{finish_rectified, measure_rectified, trace_rectified, MeasureConfig, MAX_AXIS_DISAGREEMENT_DEG};
 pub use workspace::{Details, Timings, Workspace};
 
 use serde::{Deserialize, Serialize};

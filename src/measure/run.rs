@@ -1,6 +1,6 @@
 //! One measurement on a rectified pair: locate, edges, texture, cylinder, thickness, quality.
 
-use super::attempt::attempt;
+use super::attempt::{fit, trace};
 use super::locate::{Gray, Hypotheses};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
 use super::workspace::{Details, Workspace};
@@ -85,19 +85,29 @@ fn axis_angle_deg(a: &super::locate::Line, b: &super::locate::Line) -> f64 {
 /// Measures the conductor on a rectified pair, writing what it found into `details` (cleared
 /// first, its buffers reused). Never fails: a problem gives an invalid measurement with its reason
 /// (and whatever was found, in `details`). Allocates no Rust heap memory once `ws` and `details`
-/// have seen a few pairs of this size.
+/// have seen a few pairs of this size. The same as [`trace_rectified`] then [`finish_rectified`].
 pub fn measure_rectified(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, extra_matches: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Measurement {
-    details.clear();
-    match measure_inner(ws, rect, left, right, extra_matches, cfg, details) {
-        Ok(m) => m,
-        Err(MeasureError::ConductorNotFound) => Measurement::invalid(Reason::ConductorNotFound),
-        Err(MeasureError::EdgesNotFound { .. }) => Measurement::invalid(Reason::EdgesNotFound),
-        Err(MeasureError::Input(_)) => Measurement::invalid(Reason::CalibrationMismatch),
-        Err(MeasureError::OpenCv(_)) => Measurement::invalid(Reason::EdgesNotFound),
-    }
+    trace_rectified(ws, rect, left, right, cfg, details);
+    finish_rectified(ws, rect, extra_matches, cfg, details)
 }
 
-fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, extra: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Result<Measurement, MeasureError> {
+/// The part of the measurement that needs only the images: locating the conductor, its edges
+/// and the texture correlation, kept in `ws` for [`finish_rectified`]. It can run while the
+/// key-point pipeline looks for the matches that the finish adds to the fit.
+pub fn trace_rectified(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cfg: &MeasureConfig, details: &mut Details) {
+    details.clear();
+    ws.traced = 0;
+    ws.early = match trace_inner(ws, rect, left, right, cfg, details) {
+        Ok(early) => early,
+        Err(MeasureError::ConductorNotFound) => Some(Measurement::invalid(Reason::ConductorNotFound)),
+        Err(MeasureError::EdgesNotFound { .. }) => Some(Measurement::invalid(Reason::EdgesNotFound)),
+        Err(MeasureError::Input(_)) => Some(Measurement::invalid(Reason::CalibrationMismatch)),
+        Err(MeasureError::OpenCv(_)) => Some(Measurement::invalid(Reason::EdgesNotFound)),
+    };
+}
+
+/// Locates and traces every hypothesis; `Some` when the measurement ends here.
+fn trace_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cfg: &MeasureConfig, details: &mut Details) -> Result<Option<Measurement>, MeasureError> {
     let (w, h) = rect.size();
     if left.cols() as u32 != w || left.rows() as u32 != h || right.size()? != left.size()? {
         return Err(MeasureError::Input("image size differs from the calibration".into()));
@@ -108,7 +118,7 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
     grey(left, &mut ws.grey_l, &mut ws.locator.small)?;
     grey(right, &mut ws.grey_r, &mut ws.locator.small)?;
     if mean < cfg.min_mean_grey {
-        return Ok(Measurement::invalid(Reason::TooDark));
+        return Ok(Some(Measurement::invalid(Reason::TooDark)));
     }
     let (mut bands_l, mut bands_r) = (Hypotheses::new(), Hypotheses::new());
     ws.locator.locate(&ws.grey_l, cfg.locate_width_px, &mut bands_l)?;
@@ -123,21 +133,40 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
     // see one straight conductor from nearly the same direction, so its image lines agree within
     // MAX_AXIS_DISAGREEMENT_DEG (depth varying along the line turns them by a degree at most).
     let mut n = 0;
-    let mut failure: Option<Measurement> = None;
     for bl in &bands_l {
         for br in bands_r.iter().filter(|br| axis_angle_deg(&bl.axis, &br.axis) <= MAX_AXIS_DISAGREEMENT_DEG) {
             let Some(slot) = ws.attempts.get_mut(n) else { break };
             n += 1;
-            if let Err(m) = attempt(&gl, &gr, *bl, *br, rect, extra, cfg, &mut ws.scratch, slot, &mut details.timings) {
-                failure.get_or_insert(m);
-            }
+            trace(&gl, &gr, *bl, *br, rect, cfg, &mut ws.scratch, slot, &mut details.timings);
+        }
+    }
+    ws.traced = n;
+    Ok(None)
+}
+
+/// Ends the measurement [`trace_rectified`] began: fits every traced hypothesis with the
+/// `extra_matches` (`[x_left, y_left, x_right, y_right]`, rectified pixels) inside its band,
+/// keeps the best, and reports it.
+pub fn finish_rectified(ws: &mut Workspace, rect: &Rectifier, extra_matches: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Measurement {
+    if let Some(m) = ws.early.take() {
+        return m;
+    }
+    finish_inner(ws, rect, extra_matches, cfg, details)
+}
+
+fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Measurement {
+    let n = ws.traced;
+    let mut failure: Option<Measurement> = None;
+    for slot in &mut ws.attempts[..n] {
+        if let Err(m) = fit(rect, extra, cfg, &mut ws.scratch, slot, &mut details.timings) {
+            failure.get_or_insert(m);
         }
     }
     let fits = || ws.attempts[..n].iter().enumerate().filter_map(|(i, a)| a.fit.map(|f| (i, f)));
     let tightest = fits().map(|(_, f)| f.point_sigma_m).fold(f64::INFINITY, f64::min);
     let best = fits().filter(|(_, f)| f.point_sigma_m <= 2.0 * tightest).max_by(|a, b| a.1.radius_m.total_cmp(&b.1.radius_m));
     let Some((best, fit)) = best else {
-        return Ok(failure.unwrap_or_else(|| Measurement::invalid(Reason::ConductorNotFound)));
+        return failure.unwrap_or_else(|| Measurement::invalid(Reason::ConductorNotFound));
     };
     let chosen = &mut ws.attempts[best];
     let stations = chosen.stations;
@@ -165,7 +194,7 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
         stations_used: stations as u32,
     };
     if !(cfg.min_distance_m..=cfg.max_distance_m).contains(&distance_m) {
-        return Ok(Measurement { matches_used: m.matches_used, stations_used: m.stations_used, ..Measurement::invalid(Reason::DisparityOutOfRange) });
+        return Measurement { matches_used: m.matches_used, stations_used: m.stations_used, ..Measurement::invalid(Reason::DisparityOutOfRange) };
     }
     if sigma_mm > cfg.max_sigma_ok_mm || !sigma_mm.is_finite() {
         m.quality = Quality::Degraded;
@@ -177,5 +206,5 @@ fn measure_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, 
         m.quality = Quality::Degraded;
         m.reason = Reason::TooFewMatches;
     }
-    Ok(m)
+    m
 }

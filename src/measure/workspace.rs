@@ -19,6 +19,10 @@ pub struct Workspace {
     pub(super) scratch: Scratch,
     /// One slot per locator hypothesis.
     pub(super) attempts: [Attempt; MAX_HYPOTHESES * MAX_HYPOTHESES],
+    /// Slots traced by the last `trace_rectified`.
+    pub(super) traced: usize,
+    /// The last trace's measurement when it ended before any fit (too dark, nothing located).
+    pub(super) early: Option<super::Measurement>,
 }
 
 /// Stage times of one measurement (ms), summed over the hypotheses measured; a stage not reached

@@ -269,27 +269,41 @@ impl Pipeline {
         let t0 = Instant::now();
         out.clear();
         out.method = self.method;
-        check_input("left", left)?;
-        check_input("right", right)?;
-        if left.size()? != right.size()? {
-            return Err(PipelineError::SizeMismatch { left_w: left.cols(), left_h: left.rows(), right_w: right.cols(), right_h: right.rows() });
-        }
+        check_pair(left, right)?;
+        let mut rect = std::mem::take(&mut self.rect);
+        let res = match geom {
+            Geometry::Calibrated(r) => {
+                let t = Instant::now();
+                let [rl, rr] = &mut rect;
+                let res = r.remap_pair(left, right, rl, rr);
+                out.timings.rectify_ms = ms_since(t);
+                res.map_err(PipelineError::from).and_then(|()| self.run_on(&rect[0], &rect[1], geom, out))
+            }
+            _ => self.run_on(left, right, geom, out),
+        };
+        self.rect = rect;
+        out.timings.total_ms = ms_since(t0);
+        res
+    }
+
+    /// As [`Pipeline::run_into`] with a calibrated `geom`, on a pair the caller has already
+    /// rectified with it (so that the measurement can share the remap and run alongside).
+    /// [`Pipeline::rectified`] is then left empty.
+    pub fn run_rectified_into(&mut self, left: &Mat, right: &Mat, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
+        let t0 = Instant::now();
+        out.clear();
+        out.method = self.method;
+        check_pair(left, right)?;
+        let res = self.run_on(left, right, geom, out);
+        out.timings.total_ms = ms_since(t0);
+        res
+    }
+
+    /// Every stage after rectification, on the pair the stages work on.
+    fn run_on(&mut self, left: &Mat, right: &Mat, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
         let cfg = &self.cfg;
         let s = cfg.preprocess.effective_scale();
-        let mut rect = std::mem::take(&mut self.rect);
-        let inputs: [&Mat; 2] = if let Geometry::Calibrated(r) = geom {
-            let t = Instant::now();
-            let [rl, rr] = &mut rect;
-            let res = r.remap_pair(left, right, rl, rr);
-            out.timings.rectify_ms = ms_since(t);
-            if let Err(e) = res {
-                self.rect = rect;
-                return Err(e);
-            }
-            [&rect[0], &rect[1]]
-        } else {
-            [left, right]
-        };
+        let inputs: [&Mat; 2] = [left, right];
         for side in 0..2 {
             let t = Instant::now();
             let ch = self.pre.apply(&cfg.preprocess, inputs[side], &mut self.work[side])?;
@@ -344,7 +358,6 @@ impl Pipeline {
             self.feats.detect(&cfg.features, grey_img, mask, (crop.x, crop.y), &mut self.sets[side])?;
             out.timings.features_ms += ms_since(t);
         }
-        self.rect = rect;
 
         let band = geom.is_rectified().then(|| {
             let (lo, hi) = geom.disparity_window(cfg.refine.min_depth_m, cfg.refine.max_depth_m);
@@ -390,7 +403,16 @@ impl Pipeline {
             };
             out.matches.push(Match { left: l, right: r, left_index: m.left, right_index: m.right, distance: m.distance, inlier: self.inliers.get(k).copied().unwrap_or(false) });
         }
-        out.timings.total_ms = ms_since(t0);
         Ok(())
     }
+}
+
+/// Both images usable and of one size.
+fn check_pair(left: &Mat, right: &Mat) -> Result<(), PipelineError> {
+    check_input("left", left)?;
+    check_input("right", right)?;
+    if left.size()? != right.size()? {
+        return Err(PipelineError::SizeMismatch { left_w: left.cols(), left_h: left.rows(), right_w: right.cols(), right_h: right.rows() });
+    }
+    Ok(())
 }

@@ -200,13 +200,25 @@ impl Rectifier {
     /// Remaps both images into the rectified frame; outputs are reused when size and type match.
     pub fn remap_pair(&self, left: &Mat, right: &Mat, out_left: &mut Mat, out_right: &mut Mat) -> Result<(), StereoError> {
         for img in [left, right] {
-            if img.cols() != self.input.width || img.rows() != self.input.height {
-                return Err(StereoError::SizeMismatch { calib_width: self.input.width as u32, calib_height: self.input.height as u32, width: img.cols().max(0) as u32, height: img.rows().max(0) as u32 });
-            }
+            self.check_input(img)?;
         }
-        let interp = opencv::imgproc::INTER_LINEAR;
-        opencv::imgproc::remap(left, out_left, &self.map_l.0, &self.map_l.1, interp, BORDER_CONSTANT, Scalar::all(0.0))?;
-        opencv::imgproc::remap(right, out_right, &self.map_r.0, &self.map_r.1, interp, BORDER_CONSTANT, Scalar::all(0.0))?;
+        self.remap_eye(true, left, out_left)?;
+        self.remap_eye(false, right, out_right)
+    }
+
+    /// Remaps one image (`left` or right camera) into the rectified frame; `out` is reused when
+    /// size and type match.
+    pub fn remap_eye(&self, left: bool, img: &Mat, out: &mut Mat) -> Result<(), StereoError> {
+        self.check_input(img)?;
+        let map = if left { &self.map_l } else { &self.map_r };
+        opencv::imgproc::remap(img, out, &map.0, &map.1, opencv::imgproc::INTER_LINEAR, BORDER_CONSTANT, Scalar::all(0.0))?;
+        Ok(())
+    }
+
+    fn check_input(&self, img: &Mat) -> Result<(), StereoError> {
+        if img.cols() != self.input.width || img.rows() != self.input.height {
+            return Err(StereoError::SizeMismatch { calib_width: self.input.width as u32, calib_height: self.input.height as u32, width: img.cols().max(0) as u32, height: img.rows().max(0) as u32 });
+        }
         Ok(())
     }
 
