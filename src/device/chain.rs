@@ -41,6 +41,7 @@ pub struct Chain {
     result: MatchResult,
     kept: Vec<[f64; 4]>,
     rect: [Mat; 2],
+    grey: [Mat; 2],
     measure: Workspace,
     details: Details,
     timings: ChainTimings,
@@ -64,7 +65,7 @@ impl Chain {
         // Only the epipolar method matches on rectified images; the others fit their model to the
         // raw pair, as the paper does.
         let rectifies = pipeline.is_some() && method.map_or(true, |m| m == Method::Icesight);
-        Ok(Chain { pipeline, rectifies, lanes: Lanes::new(1), result: MatchResult::default(), kept: Vec::new(), rect: Default::default(), measure: Workspace::default(), details: Details::default(), timings: ChainTimings::default() })
+        Ok(Chain { pipeline, rectifies, lanes: Lanes::new(1), result: MatchResult::default(), kept: Vec::new(), rect: Default::default(), grey: Default::default(), measure: Workspace::default(), details: Details::default(), timings: ChainTimings::default() })
     }
 
     /// A chain for a named method's preset.
@@ -91,9 +92,11 @@ impl Chain {
         self.kept.clear();
         self.result.clear();
         let lanes = &self.lanes;
+        let grey = self.pipeline.as_ref().map_or(true, |p| !self.rectifies || p.config().preprocess.wants_grey());
         let [rl, rr] = &mut self.rect;
+        let [gl, gr] = &mut self.grey;
         let mut left_done = Ok(());
-        let right_done = lanes.join(|| left_done = rect.remap_eye(true, left, rl), || rect.remap_eye(false, right, rr));
+        let right_done = lanes.join(|| left_done = rectify_eye(rect, true, left, grey, gl, rl), || rectify_eye(rect, false, right, grey, gr, rr));
         self.timings.rectify_ms = crate::pipeline::ms_since(t0);
         if let Err(e) = left_done.and(right_done) {
             tracing::warn!("rectification: {e}");
@@ -135,7 +138,8 @@ impl Chain {
         m
     }
 
-    /// The rectified pair the last measurement used.
+    /// The rectified pair the last measurement used (grey unless the pipeline works in colour
+    /// on it).
     pub fn rectified(&self) -> (&Mat, &Mat) {
         (&self.rect[0], &self.rect[1])
     }
@@ -159,4 +163,19 @@ impl Chain {
     pub fn timings(&self) -> &ChainTimings {
         &self.timings
     }
+}
+
+/// Rectifies one eye into `out`; with `grey`, a colour image is made grey first (through
+/// `tmp`): the measurement and a grey pipeline need no more, and the remap then moves a third of
+/// the bytes.
+fn rectify_eye(rect: &Rectifier, left: bool, img: &Mat, grey: bool, tmp: &mut Mat, out: &mut Mat) -> Result<(), crate::stereo::StereoError> {
+    use opencv::prelude::*;
+    if grey && img.channels() > 1 {
+        let code = if img.channels() == 4 { opencv::imgproc::COLOR_BGRA2GRAY } else { opencv::imgproc::COLOR_BGR2GRAY };
+        opencv::imgproc::cvt_color(img, tmp, code, 0)?;
+        rect.remap_eye(left, tmp, out)?;
+    } else {
+        rect.remap_eye(left, img, out)?;
+    }
+    Ok(())
 }

@@ -32,6 +32,11 @@ impl PreprocessConfig {
         check_range("preprocess.scale", self.scale, 0.05, 4.0)
     }
 
+    /// True when the stage turns its input grey (a grey input loses nothing).
+    pub fn wants_grey(&self) -> bool {
+        self.enabled && self.grey
+    }
+
     /// The scale actually applied.
     pub fn effective_scale(&self) -> f64 {
         if self.enabled {
