@@ -51,7 +51,9 @@ fn bench_reports_every_stage_the_floor_and_ratios_against_an_anchor() {
             continue;
         }
         assert!(at("pipeline") > 0.0 && at("measure") > 0.0 && at("decode") > 0.0);
-        assert!(at("chain") + 1e-6 >= at("pipeline") + at("measure") && at("chain") <= at("pipeline") + at("measure") + at("rectify") + 50.0, "chain = pipeline + measure (+ a remap): {s}");
+        // On two lanes the measurement's trace runs beside the pipeline: the chain takes at
+        // least the longer of the two and at most both after the remap.
+        assert!(at("chain") + 1e-6 >= at("rectify") + at("pipeline").max(at("measure")) && at("chain") <= at("pipeline") + at("measure") + at("rectify") + 50.0, "chain = remap + pipeline beside measure: {s}");
         assert!((at("chain+decode") - at("chain") - at("decode")).abs() < 1e-6);
         let enhance_parts: f64 = ["msr", "clahe", "unsharp", "wavelet", "bilateral", "guided"].iter().map(|c| at(c)).sum();
         assert!(enhance_parts <= at("enhance") + 1e-6 && enhance_parts >= 0.9 * at("enhance"), "the filters make up the enhancement: {s}");
