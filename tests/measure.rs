@@ -172,3 +172,39 @@ fn bands_that_disagree_between_the_cameras_give_no_ok_number() {
         assert!(angle.min(180.0 - angle) <= icesight::measure::MAX_AXIS_DISAGREEMENT_DEG, "bands {angle:.1}° apart");
     }
 }
+
+/// Issue 4, field scene with snow: crossing snow streaks in the right image once made a pair
+/// that passed the locator's judges, and the widest passing pair of any direction cut short the
+/// judging of the conductor's own (narrower) pairs, so the right band was a streak pair at 30°
+/// (before: θ 2.00 rad, 25 px off at the image centre). Directions are now judged apart: the
+/// right band's edges lie within 3 px (one reduced pixel at 640 of 1920 px) of the exact
+/// silhouettes, inside the edge search's reach.
+#[test]
+fn snow_streaks_do_not_hide_the_conductor_from_the_locator() {
+    use icesight::measure::locate::{Hypotheses, Locator};
+    let mut cfg = SceneConfig::preset(Preset::Field, 2);
+    cfg.random_pose = true;
+    cfg.raw = true;
+    cfg.snow_flakes = 40;
+    let scene = synth::render(&cfg).expect("render");
+    let rect = Rectifier::new(&scene.calib, cfg.width, cfg.height).expect("rectifier");
+    let (mut l, mut r) = (Mat::default(), Mat::default());
+    rect.remap_pair(&scene.left, &scene.right, &mut l, &mut r).expect("remap");
+    let (mut grey, mut tmp) = (Mat::default(), Mat::default());
+    opencv::imgproc::cvt_color(&r, &mut tmp, opencv::imgproc::COLOR_BGR2GRAY, 0).unwrap();
+    opencv::core::normalize(&tmp, &mut grey, 0.0, 255.0, opencv::core::NORM_MINMAX, -1, &opencv::core::no_array()).unwrap();
+    let mut bands = Hypotheses::new();
+    Locator::default().locate(&grey, MeasureConfig::default().locate_width_px, &mut bands).expect("located");
+    let x = cfg.width as f64 / 2.0;
+    let (u, _) = rect.right_to_input(x, cfg.height as f64 / 2.0);
+    let (top, bottom) = scene.truth.silhouette_rows(Eye::Right, u).expect("truth");
+    let (top, bottom) = (rect.right_to_rectified(u, top).1, rect.right_to_rectified(u, bottom).1);
+    let row = |l: &icesight::measure::locate::Line| (l.rho - l.theta.cos() * x) / l.theta.sin();
+    let found = bands.iter().any(|b| {
+        let (a, c) = (row(&b.edge_a), row(&b.edge_b));
+        let (a, c) = (a.min(c), a.max(c));
+        eprintln!("band θ {:.4}: rows {a:.2} .. {c:.2} (exact {top:.2} .. {bottom:.2})", b.axis.theta);
+        (a - top).abs() < 3.0 && (c - bottom).abs() < 3.0
+    });
+    assert!(found, "no right band on the conductor's silhouettes");
+}

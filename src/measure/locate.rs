@@ -158,21 +158,29 @@ impl Locator {
         // wide as the widest, the one whose lines sit on the steps most often is on the
         // silhouettes (a pair overshooting into a uniform sky still looks consistent, but steps
         // less often). So the pairs are judged widest first, down to 0.8 of the widest that
-        // passes; ties go to the later pair in Hough's order.
+        // passes in the same direction; ties go to the later pair in Hough's order. Directions
+        // are kept apart: a passing pair of crossing streaks (snow) says nothing about how wide
+        // the conductor's near-duplicates are, and must not stop its pairs being judged.
         self.order.clear();
         self.order.extend(0..self.pairs.len());
         self.order.sort_unstable_by(|&i, &j| self.pairs[j].half_width_px.total_cmp(&self.pairs[i].half_width_px));
         let mut best: Option<(f64, usize)> = None;
-        let mut widest = None;
+        // (axis θ, width) of the widest passing pair of each direction seen.
+        let mut widest: heapless::Vec<(f64, f64), MAX_DIRECTIONS> = heapless::Vec::new();
         for &i in &self.order {
             let band = &self.pairs[i];
             let width = 2.0 * band.half_width_px;
-            if widest.is_some_and(|w| width < 0.8 * w) {
-                break;
+            let group = widest.iter().position(|&(theta, _)| same_direction(theta, band.axis.theta));
+            if group.is_some_and(|g| width < 0.8 * widest[g].1) {
+                // Every wider pair of this direction has been judged; others may remain.
+                continue;
             }
             let (consistency, steps) = support(&img, band, &mut self.support);
             if consistency >= 0.6 && steps >= MIN_STEP_FRACTION {
-                widest.get_or_insert(width);
+                if group.is_none() {
+                    // A direction beyond MAX_DIRECTIONS is still judged, only never cut short.
+                    let _ = widest.push((band.axis.theta, width));
+                }
                 if best.map_or(true, |(bs, bi)| steps.total_cmp(&bs).then(width.total_cmp(&(2.0 * self.pairs[bi].half_width_px))).then(i.cmp(&bi)).is_gt()) {
                     best = Some((steps, i));
                 }
@@ -205,13 +213,26 @@ impl Locator {
     }
 }
 
+/// Largest angle between the two lines of a candidate pair (degrees).
+const PAIR_PARALLEL_DEG: f64 = 1.5;
+
+/// Directions whose widest passing pair is remembered (see [`Locator::locate`]).
+const MAX_DIRECTIONS: usize = 8;
+
+/// Whether two axis angles (rad) are one direction: within [`PAIR_PARALLEL_DEG`], θ and θ + π
+/// being one line.
+fn same_direction(a: f64, b: f64) -> bool {
+    let d = (a - b).rem_euclid(std::f64::consts::PI);
+    d.min(std::f64::consts::PI - d) < PAIR_PARALLEL_DEG.to_radians()
+}
+
 /// Every pair of candidate lines within 1.5° of parallel and 3 px to `max_gap` apart, as a band.
 fn pairs(cand: &[Line], max_gap: f64) -> impl Iterator<Item = Band> + '_ {
     cand.iter().enumerate().flat_map(move |(i, a)| {
         cand.iter().skip(i + 1).filter_map(move |b| {
             let (b_theta, b_rho) = align(a, b);
             let gap = (b_rho - a.rho).abs();
-            ((b_theta - a.theta).abs() < 1.5_f64.to_radians() && gap > 3.0 && gap < max_gap).then(|| Band::from_edges(*a, Line { theta: b_theta, rho: b_rho }))
+            ((b_theta - a.theta).abs() < PAIR_PARALLEL_DEG.to_radians() && gap > 3.0 && gap < max_gap).then(|| Band::from_edges(*a, Line { theta: b_theta, rho: b_rho }))
         })
     })
 }
