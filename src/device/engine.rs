@@ -318,7 +318,7 @@ impl Engine {
             (&ws.pair.left, &ws.pair.right)
         };
         let downscale_ms = ms(t1);
-        // One remap (inside the pipeline), the key-point pipeline, the measurement.
+        // One remap per eye, then the key-point pipeline beside the measurement (the chain).
         let m = ws.chain.run(rect, left, right, &self.measure_cfg);
         let ct = *ws.chain.timings();
         let rectify_ms = downscale_ms + ct.rectify_ms + ct.pipeline.rectify_ms;
