@@ -11,6 +11,7 @@ pub mod capture;
 pub mod cli;
 pub mod device;
 pub mod eval;
+pub mod image;
 pub mod measure;
 pub mod modbus;
 pub mod pipeline;
