@@ -10,7 +10,7 @@ fn opencv_sample_pairs_calibrate_below_one_pixel() {
     let dir = data.join("opencv-stereo");
     let mut pairs = Vec::new();
     for i in [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14] {
-        let read = |side: &str| opencv::imgcodecs::imread(&dir.join(format!("{side}{i:02}.jpg")).to_string_lossy().to_string(), opencv::imgcodecs::IMREAD_COLOR).expect("read");
+        let read = |side: &str| icesight::image::read(dir.join(format!("{side}{i:02}.jpg")), icesight::image::Mode::Colour).expect("read");
         pairs.push((format!("{i:02}"), read("left"), read("right")));
     }
     let rep = calibrate(&pairs, &BoardSpec { cols: 9, rows: 6, square_m: 0.025 }).expect("calibrate");

@@ -6,7 +6,7 @@ use icesight::capture::faulty::{Fault, Faulty, Schedule};
 use icesight::capture::frames::*;
 use icesight::capture::replay::Replay;
 use icesight::capture::{CaptureError, FrameSource, StereoPair};
-use opencv::core::{Mat, Scalar, Vector, CV_8UC3};
+use opencv::core::{Mat, Scalar, CV_8UC3};
 use opencv::prelude::*;
 use std::time::Instant;
 
@@ -61,8 +61,8 @@ fn test_image(w: i32, h: i32) -> Mat {
 #[test]
 fn mjpeg_decodes_in_place_and_bad_frames_are_typed_errors() {
     let img = test_image(320, 240);
-    let mut jpg = Vector::<u8>::new();
-    opencv::imgcodecs::imencode(".jpg", &img, &mut jpg, &Vector::new()).expect("encode");
+    let mut jpg = Vec::new();
+    icesight::image::encode_jpeg(&img, 95, &mut jpg).expect("encode");
     let mut out = Mat::default();
     decode_mjpeg(jpg.as_slice(), 320, 240, &mut out, "test").expect("decodes");
     let ptr = out.data();
@@ -76,7 +76,6 @@ fn mjpeg_decodes_in_place_and_bad_frames_are_typed_errors() {
     assert!(matches!(decode_mjpeg(&bad, 320, 240, &mut out, "test"), Err(CaptureError::Corrupt { .. })));
     let mut garbage = vec![0xFF, 0xD8];
     garbage.extend(std::iter::repeat(0x55).take(500));
-    // OpenCV would keep the previous frame in `out` here: the header check must catch it.
     assert!(matches!(decode_mjpeg(&garbage, 320, 240, &mut out, "test"), Err(CaptureError::Corrupt { .. })), "a SOI marker alone is not a JPEG");
     assert_eq!(jpeg_size(jpg.as_slice()), Some((320, 240)));
     assert_eq!(jpeg_size(&jpg.as_slice()[..3]), None, "truncated header");

@@ -20,7 +20,7 @@ fn measure_json_has_the_documented_fields_and_annotate_writes_both_images() {
     assert!((v["diameter_mm"].as_f64().unwrap() - 82.0).abs() < 1.0);
     let m = v["matches"].as_array().unwrap();
     assert!(m.len() > 30 && m[0].as_array().unwrap().len() == 4);
-    let img = opencv::imgcodecs::imread(&out.to_string_lossy().to_string(), opencv::imgcodecs::IMREAD_COLOR).unwrap();
+    let img = icesight::image::read(&out, icesight::image::Mode::Colour).unwrap();
     use opencv::prelude::*;
     assert_eq!((img.cols(), img.rows()), (2560, 960));
 }

@@ -282,7 +282,7 @@ fn steady_state_allocations_per_pipeline_run() {
     use icesight::pipeline::{Geometry, MatchResult, Method, Pipeline};
     use opencv::prelude::*;
     let pair = crate::common::fixtures().join("lab-2-raw-dim");
-    let read = |f: &str| opencv::imgcodecs::imread(pair.join(f), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+    let read = |f: &str| icesight::image::read(pair.join(f), icesight::image::Mode::Colour).expect("image");
     let (left, right) = (read("left.png"), read("right.png"));
     let calib = icesight::calib::StereoCalib::load(&pair.join("calib.yml")).expect("calib");
     let rect = icesight::stereo::Rectifier::new(&calib, left.cols() as u32, left.rows() as u32).expect("rect");

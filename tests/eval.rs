@@ -63,13 +63,13 @@ fn bad_folders_fail_per_pair_and_eval_goes_on() {
     scene.write(&uniform).unwrap();
     let grey = opencv::core::Mat::new_rows_cols_with_default(960, 1280, opencv::core::CV_8UC3, opencv::core::Scalar::all(200.0)).unwrap();
     for n in ["left.png", "right.png"] {
-        opencv::imgcodecs::imwrite(&uniform.join(n), &grey, &opencv::core::Vector::new()).unwrap();
+        icesight::image::write_png(uniform.join(n), &grey).unwrap();
     }
     // Mismatched sizes.
     let mismatch = root.join("mismatch");
     scene.write(&mismatch).unwrap();
     let small = opencv::core::Mat::new_rows_cols_with_default(100, 100, opencv::core::CV_8UC3, opencv::core::Scalar::all(200.0)).unwrap();
-    opencv::imgcodecs::imwrite(&mismatch.join("right.png"), &small, &opencv::core::Vector::new()).unwrap();
+    icesight::image::write_png(mismatch.join("right.png"), &small).unwrap();
     let dirs: Vec<PathBuf> = vec![root.join("missing"), empty, junk, uniform, mismatch];
     let opts = EvalOptions { methods: Method::ALL.to_vec(), ..Default::default() };
     let report = eval::evaluate_dirs(&dirs, &opts).expect("eval runs");

@@ -99,7 +99,6 @@ async fn rtu_line_noise_never_stops_the_server() {
 fn write_fuzz_seed_corpus() {
     use icesight::board::Board;
     use icesight::calib::{encode_compact, to_filestorage, StereoCalib};
-    use opencv::core::Vector;
     use opencv::prelude::*;
     use std::path::{Path, PathBuf};
 
@@ -200,9 +199,12 @@ fn write_fuzz_seed_corpus() {
 
     // Image pairs: the 160x120 synthetic scene as PNG and JPEG, colour and grey.
     let encode = |m: &Mat, ext: &str| {
-        let mut buf = Vector::<u8>::new();
-        opencv::imgcodecs::imencode(ext, m, &mut buf, &Vector::new()).expect("imencode");
-        buf.to_vec()
+        let mut buf = Vec::new();
+        match ext {
+            ".png" => icesight::image::encode_png(m, icesight::image::PngCompression::Fast, &mut buf).expect("encode PNG"),
+            _ => icesight::image::encode_jpeg(m, 95, &mut buf).expect("encode JPEG"),
+        }
+        buf
     };
     let pair = |flags: u8, l: &[u8], r: &[u8]| {
         let mut v = vec![flags];

@@ -96,7 +96,7 @@ fn shared_scenes_from_another_renderer_measure_or_say_why_not() {
         let dir = data.join("scenes").join(name);
         let truth = synth::Truth::load(&dir).expect("truth");
         let calib = icesight::calib::StereoCalib::load(&dir.join("calib.yml")).expect("calib");
-        let read = |f: &str| opencv::imgcodecs::imread(&dir.join(f).to_string_lossy().to_string(), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+        let read = |f: &str| icesight::image::read(dir.join(f), icesight::image::Mode::Colour).expect("image");
         let rect = Rectifier::new(&calib, truth.width, truth.height).expect("rectifier");
         let (mut l, mut r) = (Mat::default(), Mat::default());
         rect.remap_pair(&read("left.png"), &read("right.png"), &mut l, &mut r).expect("remap");
@@ -130,7 +130,7 @@ fn a_reused_workspace_gives_the_answers_of_fresh_ones() {
     }
     // A full-size fixture whose second hypothesis wins, and a sky without a conductor.
     let dir = crate::common::fixtures().join("lab-2-raw-dim");
-    let read = |f: &str| opencv::imgcodecs::imread(dir.join(f), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+    let read = |f: &str| icesight::image::read(dir.join(f), icesight::image::Mode::Colour).expect("image");
     let rect = Rectifier::new(&icesight::calib::StereoCalib::load(&dir.join("calib.yml")).expect("calib"), 1280, 960).expect("rectifier");
     let (mut l, mut r) = (Mat::default(), Mat::default());
     rect.remap_pair(&read("left.png"), &read("right.png"), &mut l, &mut r).expect("remap");

@@ -6,7 +6,6 @@ use icesight::pipeline::crop::{CropConfig, Cropper};
 use icesight::pipeline::preprocess::{PreprocessConfig, Preprocessor};
 use icesight::pipeline::{Geometry, MatchResult, Method, Pipeline, PipelineConfig};
 use icesight::synth::{self, Preset, SceneConfig};
-use opencv::imgcodecs;
 use opencv::prelude::*;
 use std::path::Path;
 
@@ -76,7 +75,7 @@ fn bad_images_are_errors_not_panics() {
 }
 
 fn read(p: &Path) -> opencv::core::Mat {
-    imgcodecs::imread(p, imgcodecs::IMREAD_COLOR).unwrap()
+    icesight::image::read(p, icesight::image::Mode::Colour).unwrap()
 }
 
 /// `ndisp=` from a Middlebury calib.txt (irregular spacing).

@@ -44,9 +44,9 @@ fn located_axis_follows_a_real_power_line_in_most_photographs() {
     let mut locator = ThinLocator::default();
     let mut good = 0;
     for n in &names {
-        let read = |f: String, flag| opencv::imgcodecs::imread(dir.join(f), flag).unwrap();
-        let grey = read(format!("{n}.jpg"), opencv::imgcodecs::IMREAD_GRAYSCALE);
-        let gt = read(format!("{n}_gt.png"), opencv::imgcodecs::IMREAD_GRAYSCALE);
+        let read = |f: String| icesight::image::read(dir.join(f), icesight::image::Mode::Grey).unwrap();
+        let grey = read(format!("{n}.jpg"));
+        let gt = read(format!("{n}_gt.png"));
         let found = locator.locate(&grey).expect("locates");
         let frac = found.map_or(0.0, |t| on_truth(&t.line, &gt, 3.0));
         eprintln!("PLDU {n}: {:.2} of the axis within 3 px of a true line ({found:?})", frac);

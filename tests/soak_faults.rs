@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use icesight::modbus::map::{self, INPUT_LEN};
-use opencv::core::{Mat, Scalar, Vector, CV_8UC3};
+use opencv::core::{Mat, Scalar, CV_8UC3};
 use tokio::time::{sleep, timeout};
 use tokio_modbus::prelude::*;
 
@@ -79,7 +79,7 @@ fn frames(dir: &Path) -> PathBuf {
     std::fs::create_dir_all(&sky).expect("sky dir");
     let img = Mat::new_rows_cols_with_default(240, 320, CV_8UC3, Scalar::all(225.0)).expect("sky");
     for eye in ["left.png", "right.png"] {
-        opencv::imgcodecs::imwrite(sky.join(eye).to_str().expect("utf-8 path"), &img, &Vector::new()).expect("imwrite");
+        icesight::image::write_png(sky.join(eye), &img).expect("write PNG");
     }
     std::fs::copy(frames.join("a-clean/calib.yml"), sky.join("calib.yml")).expect("calib");
     frames

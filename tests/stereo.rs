@@ -6,7 +6,7 @@ use opencv::core::{Mat, Rect};
 use opencv::prelude::*;
 
 fn read(p: &std::path::Path) -> Mat {
-    opencv::imgcodecs::imread(&*p.to_string_lossy(), opencv::imgcodecs::IMREAD_COLOR).expect("image")
+    icesight::image::read(p, icesight::image::Mode::Colour).expect("image")
 }
 
 #[test]

@@ -115,7 +115,7 @@ fn shared_scenes_silhouettes_match_our_geometry() {
     for name in ["lab-1", "lab-2-raw-dim", "field-3", "field-4-raw-snow"] {
         let dir = data.join("scenes").join(name);
         let truth = Truth::load(&dir).expect("shared truth.json");
-        let mask = opencv::imgcodecs::imread(&dir.join("left_mask.png"), opencv::imgcodecs::IMREAD_GRAYSCALE).expect("mask");
+        let mask = icesight::image::read(dir.join("left_mask.png"), icesight::image::Mode::Grey).expect("mask");
         let bytes = mask.data_bytes().expect("bytes");
         let w = truth.width as usize;
         let mut worst: f64 = 0.0;

@@ -1,10 +1,11 @@
 //! Image decoding plus the pipeline and the measurement on arbitrary small images.
 //!
 //! Input: `[flags][n: u16 LE][n bytes: left image file][rest: right image file]` (a right image
-//! that does not decode is replaced by the left one). Flags: bits 0..2 the imdecode mode (colour,
-//! grey, unchanged), bits 2..5 the pipeline method, bit 5 calibrated (rectify first) or raw
-//! geometry. Decoded images are capped by OpenCV's own limits (set below, before any decode) to
-//! 512×512: the device decodes only its own camera's frames, the cap keeps one input fast.
+//! that does not decode is replaced by the left one). Flags: bits 0..2 the decode mode (colour,
+//! grey, colour, grey), bits 2..5 the pipeline method, bit 5 calibrated (rectify first) or raw
+//! geometry. `icesight::image` decodes; images whose header claims more than 512×512 are skipped
+//! (`image::dimensions` first): the device decodes only its own camera's frames, the cap keeps one
+//! input fast, and the decoder's own size limit is tested in the library.
 //! The pair then goes through `Pipeline::run` and, resized to the rig's 160×120, through
 //! `measure_rectified`. Checks: no panic, no hang (`-timeout`), no unbounded memory (`-rss_limit_mb`);
 //! an invalid measurement carries NaN numbers, a valid one finite numbers.
@@ -18,8 +19,8 @@ use icesight::pipeline::{Geometry, Method, Pipeline, PipelineError, Rectify};
 use icesight::stereo::camera::Camera;
 use icesight::stereo::Rectifier;
 use libfuzzer_sys::fuzz_target;
-use opencv::core::{Mat, Size, Vector};
-use opencv::imgcodecs::{imdecode, IMREAD_COLOR, IMREAD_GRAYSCALE, IMREAD_UNCHANGED};
+use icesight::image::{self, Mode};
+use opencv::core::{Mat, Size};
 use opencv::prelude::*;
 
 const W: u32 = 160;
@@ -77,10 +78,15 @@ thread_local! {
     static STATE: RefCell<Option<State>> = const { RefCell::new(None) };
 }
 
-fn decode(bytes: &[u8], mode: i32) -> Option<Mat> {
-    let buf = Vector::<u8>::from_slice(bytes);
-    let m = imdecode(&buf, mode).ok()?;
-    (!m.empty()).then_some(m)
+fn decode(bytes: &[u8], mode: Mode) -> Option<Mat> {
+    let (w, h) = image::dimensions(bytes).ok()?;
+    if w > 512 || h > 512 {
+        return None;
+    }
+    let mut m = Mat::default();
+    image::decode(bytes, mode, &mut m).ok()?;
+    assert!(!m.empty(), "a decode that succeeds gives pixels");
+    Some(m)
 }
 
 fn to_rig(m: &Mat) -> Mat {
@@ -96,10 +102,6 @@ fn to_rig(m: &Mat) -> Mat {
 
 fuzz_target!(
     init: {
-        // OpenCV reads these once, at its first decode: cap what any image file may claim.
-        std::env::set_var("OPENCV_IO_MAX_IMAGE_WIDTH", "512");
-        std::env::set_var("OPENCV_IO_MAX_IMAGE_HEIGHT", "512");
-        std::env::set_var("OPENCV_IO_MAX_IMAGE_PIXELS", "262144");
         let _ = opencv::core::set_num_threads(1);
     },
     |data: &[u8]| {
@@ -109,7 +111,7 @@ fuzz_target!(
     let flags = data[0];
     let n = usize::from(u16::from_le_bytes([data[1], data[2]])).min(data.len() - 3);
     let (left_bytes, right_bytes) = data[3..].split_at(n);
-    let mode = [IMREAD_COLOR, IMREAD_GRAYSCALE, IMREAD_UNCHANGED, IMREAD_COLOR][usize::from(flags & 3)];
+    let mode = [Mode::Colour, Mode::Grey][usize::from(flags & 1)];
     let Some(left) = decode(left_bytes, mode) else { return };
     assert!(left.cols() <= 512 && left.rows() <= 512, "decoded past the cap: {}x{}", left.cols(), left.rows());
     let right = decode(right_bytes, mode).unwrap_or_else(|| left.clone());

@@ -3,7 +3,7 @@
 
 use super::frames::decode_mjpeg;
 use super::{CaptureError, FrameSource, StereoPair};
-use opencv::core::{Size, Vector};
+use opencv::core::Size;
 use opencv::prelude::*;
 use std::path::Path;
 use std::time::Duration;
@@ -88,13 +88,13 @@ pub struct Faulty<S: FrameSource> {
     schedule: Schedule,
     vanished_left: u32,
     injected: Injected,
-    jpeg: Vector<u8>,
+    jpeg: Vec<u8>,
 }
 
 impl<S: FrameSource> Faulty<S> {
     /// `inner` with `schedule`.
     pub fn new(inner: S, schedule: Schedule) -> Faulty<S> {
-        Faulty { inner, schedule, vanished_left: 0, injected: Injected::default(), jpeg: Vector::new() }
+        Faulty { inner, schedule, vanished_left: 0, injected: Injected::default(), jpeg: Vec::new() }
     }
 
     /// What has been injected so far.
@@ -140,13 +140,11 @@ impl<S: FrameSource> FrameSource for Faulty<S> {
             }
             Fault::CorruptJpeg => {
                 self.inner.next_into(pair)?;
-                opencv::imgcodecs::imencode(".jpg", &pair.left, &mut self.jpeg, &Vector::new())?;
+                crate::image::encode_jpeg(&pair.left, 95, &mut self.jpeg).map_err(|e| CaptureError::Corrupt { source_name: "faulty".into(), message: e.to_string() })?;
                 let n = self.jpeg.len().min(16);
-                for i in 0..n {
-                    self.jpeg.set(i, 0)?;
-                }
+                self.jpeg[..n].fill(0);
                 let (w, h) = (pair.left.cols().max(0) as u32, pair.left.rows().max(0) as u32);
-                decode_mjpeg(self.jpeg.as_slice(), w, h, &mut pair.left, "faulty")
+                decode_mjpeg(&self.jpeg, w, h, &mut pair.left, "faulty")
             }
             Fault::WrongSize { width, height } => {
                 self.inner.next_into(pair)?;

@@ -3,8 +3,8 @@
 
 use super::CaptureError;
 use crate::board::PixelFormat;
+use crate::image::{self, Mode};
 use opencv::core::{Mat, Rect};
-use opencv::imgcodecs::{imdecode_to, IMREAD_COLOR};
 use opencv::prelude::*;
 
 /// V4L2 FourCC of Motion JPEG.
@@ -224,20 +224,17 @@ pub fn jpeg_size(bytes: &[u8]) -> Option<(u32, u32)> {
 
 /// Decodes one MJPEG frame into `out` (8-bit BGR, reused) without copying the bytes.
 ///
-/// The header is parsed here first (size checked before decoding): OpenCV leaves `out`
-/// untouched when its decoder rejects a header, which would pass the previous frame off as this
-/// one. Damage inside the entropy-coded data decodes with artefacts, as with any JPEG decoder.
+/// The header is parsed here first, so that a frame of another size is a `WrongSize` error
+/// before anything is decoded; a frame the decoder rejects leaves `out` empty, never holding the
+/// previous frame. Damage inside the entropy-coded data decodes with artefacts, as with any JPEG
+/// decoder.
 pub fn decode_mjpeg(bytes: &[u8], width: u32, height: u32, out: &mut Mat, source_name: &str) -> Result<(), CaptureError> {
     let corrupt = |m: &str| CaptureError::Corrupt { source_name: source_name.to_string(), message: m.to_string() };
     let (w, h) = jpeg_size(bytes).ok_or_else(|| corrupt("not a JPEG (no frame header)"))?;
     if (w, h) != (width, height) {
         return Err(CaptureError::WrongSize { width: w as i32, height: h as i32, expected_width: width as i32, expected_height: height as i32 });
     }
-    let wrapped = Mat::new_rows_cols_with_data(1, bytes.len() as i32, bytes).map_err(|e| corrupt(&e.to_string()))?;
-    imdecode_to(&wrapped, IMREAD_COLOR, out).map_err(|e| corrupt(&e.to_string()))?;
-    if out.empty() {
-        return Err(corrupt("JPEG did not decode"));
-    }
+    image::decode(bytes, Mode::Colour, out).map_err(|e| corrupt(&e.to_string()))?;
     check_size(out, width, height)
 }
 

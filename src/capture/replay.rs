@@ -1,8 +1,8 @@
 //! Replay of stored pairs from a folder: the simulation mode's camera, through the same loop.
 
 use super::{CaptureError, FrameSource, StereoPair};
-use opencv::core::{Mat, Vector};
-use opencv::imgcodecs::{imdecode_to, IMREAD_COLOR};
+use crate::image::{self, Mode};
+use opencv::core::Mat;
 use opencv::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;
@@ -97,12 +97,7 @@ impl Replay {
         use std::io::Read;
         let mut f = std::fs::File::open(path).map_err(|e| corrupt(e.to_string()))?;
         f.read_to_end(bytes).map_err(|e| corrupt(e.to_string()))?;
-        let buf = Vector::<u8>::from_slice(bytes);
-        imdecode_to(&buf, IMREAD_COLOR, out).map_err(|e| corrupt(e.to_string()))?;
-        if out.empty() {
-            return Err(corrupt("not a decodable image".into()));
-        }
-        Ok(())
+        image::decode(bytes, Mode::Colour, out).map_err(|e| corrupt(e.to_string()))
     }
 }
 

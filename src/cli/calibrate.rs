@@ -2,7 +2,6 @@
 
 use crate::calib::calibrate::{calibrate, BoardSpec};
 use opencv::core::Mat;
-use opencv::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `icesight calibrate`.
@@ -60,11 +59,7 @@ fn pairs_in(dir: &Path) -> Result<Vec<(PathBuf, PathBuf)>, super::CliError> {
 }
 
 fn read(p: &Path) -> Result<Mat, super::CliError> {
-    let m = opencv::imgcodecs::imread(&p.to_string_lossy().to_string(), opencv::imgcodecs::IMREAD_COLOR).map_err(|e| super::CliError::Input(format!("{}: {e}", p.display())))?;
-    if m.empty() {
-        return Err(super::CliError::Input(format!("{}: not a readable image", p.display())));
-    }
-    Ok(m)
+    crate::image::read(p, crate::image::Mode::Colour).map_err(|e| super::CliError::Input(e.to_string()))
 }
 
 /// Calibrates, prints the checks, writes the file and its note.

@@ -5,7 +5,6 @@ use super::CliError;
 use crate::calib::StereoCalib;
 use crate::pipeline::{Geometry, Method, Pipeline, PipelineConfig};
 use crate::stereo::Rectifier;
-use opencv::imgcodecs;
 use opencv::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -84,11 +83,7 @@ pub fn pipeline_config(method: Method, config: Option<&Path>, stages: &[String])
 }
 
 fn read(path: &Path) -> Result<opencv::core::Mat, CliError> {
-    let img = imgcodecs::imread(path, imgcodecs::IMREAD_COLOR).map_err(|e| CliError::Input(format!("{}: {e}", path.display())))?;
-    if img.empty() {
-        return Err(CliError::Input(format!("{}: missing or not a readable image", path.display())));
-    }
-    Ok(img)
+    crate::image::read(path, crate::image::Mode::Colour).map_err(|e| CliError::Input(e.to_string()))
 }
 
 /// Runs `icesight match`.

@@ -64,13 +64,7 @@ fn parse_method(s: &str) -> Result<MeasureMethod, String> {
 }
 
 fn read_image(p: &PathBuf) -> Result<Mat, super::CliError> {
-    let bytes = std::fs::read(p).map_err(|e| super::CliError::Input(format!("{}: {e}", p.display())))?;
-    let m = opencv::imgcodecs::imdecode(&opencv::core::Vector::<u8>::from_slice(&bytes), opencv::imgcodecs::IMREAD_COLOR)
-        .map_err(|e| super::CliError::Input(format!("{}: {e}", p.display())))?;
-    if m.empty() {
-        return Err(super::CliError::Input(format!("{}: not a readable image", p.display())));
-    }
-    Ok(m)
+    crate::image::read(p, crate::image::Mode::Colour).map_err(|e| super::CliError::Input(e.to_string()))
 }
 
 /// Measures one pair and prints the result.
@@ -103,10 +97,7 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     if let Some(out) = &args.annotate {
         let (rl, rr) = if rect.is_some() { chain.rectified() } else { (&left, &right) };
         let img = crate::measure::annotate::side_by_side(rl, rr, details, &m).map_err(|e| super::CliError::Internal(e.to_string()))?;
-        let ok = opencv::imgcodecs::imwrite(out, &img, &opencv::core::Vector::new()).map_err(|e| super::CliError::Input(format!("{}: {e}", out.display())))?;
-        if !ok {
-            return Err(super::CliError::Input(format!("{}: could not write the PNG", out.display())));
-        }
+        crate::image::write_png(out, &img).map_err(|e| super::CliError::Input(e.to_string()))?;
     }
     let t = chain.timings();
     let mut timings = serde_json::Map::new();

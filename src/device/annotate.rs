@@ -4,7 +4,8 @@
 use super::DeviceError;
 use crate::measure::locate::Line;
 use crate::measure::{Details, Measurement, Quality};
-use opencv::core::{Mat, Point, Scalar, Size, Vector};
+use crate::image::{self, PngCompression};
+use opencv::core::{Mat, Point, Scalar, Size};
 use opencv::imgproc::{self, FONT_HERSHEY_SIMPLEX, LINE_AA};
 use opencv::prelude::*;
 use std::fmt::Write as _;
@@ -24,8 +25,7 @@ const TEXT_CAPACITY: usize = 256;
 /// The canvas and its encoded bytes, reused for every measurement.
 pub struct Canvas {
     img: Mat,
-    png: Vector<u8>,
-    params: Vector<i32>,
+    png: Vec<u8>,
     text: String,
     path: PathBuf,
     tmp: PathBuf,
@@ -39,12 +39,8 @@ impl Canvas {
         std::fs::create_dir_all(dir).map_err(|source| DeviceError::Io { path: dir.to_path_buf(), source })?;
         let scale = (f64::from(MAX_WIDTH_PX) / f64::from(width.max(1))).min(1.0);
         let size = Size::new(((f64::from(width) * scale).round() as i32).max(1), ((f64::from(height) * scale).round() as i32).max(1));
-        let mut params = Vector::new();
-        // Fastest zlib level: the file is for a person, not an archive.
-        params.push(opencv::imgcodecs::IMWRITE_PNG_COMPRESSION);
-        params.push(1);
         let img = Mat::new_rows_cols_with_default(size.height, size.width, opencv::core::CV_8UC3, Scalar::all(0.0))?;
-        Ok(Canvas { img, png: Vector::new(), params, text: String::with_capacity(TEXT_CAPACITY), path: dir.join(LATEST_PNG), tmp: dir.join("latest.png.tmp"), scale, size })
+        Ok(Canvas { img, png: Vec::new(), text: String::with_capacity(TEXT_CAPACITY), path: dir.join(LATEST_PNG), tmp: dir.join("latest.png.tmp"), scale, size })
     }
 
     /// The file written.
@@ -106,13 +102,14 @@ impl Canvas {
             let _ = write!(self.text, "{:.3} m  {:?} ({:?})  {} matches  {} stations", m.distance_m, m.quality, m.reason, m.matches_used, m.stations_used);
             self.text_line(2, white)?;
         }
-        opencv::imgcodecs::imencode(".png", &self.img, &mut self.png, &self.params)?;
+        // Fast: the file is for a person, not an archive.
+        image::encode_png(&self.img, PngCompression::Fast, &mut self.png)?;
         let io = |p: &Path| {
             let p = p.to_path_buf();
             move |source| DeviceError::Io { path: p, source }
         };
         let mut f = std::fs::File::create(&self.tmp).map_err(io(&self.tmp))?;
-        f.write_all(self.png.as_slice()).map_err(io(&self.tmp))?;
+        f.write_all(&self.png).map_err(io(&self.tmp))?;
         drop(f);
         std::fs::rename(&self.tmp, &self.path).map_err(io(&self.path))?;
         Ok(())

@@ -70,6 +70,9 @@ pub enum DeviceError {
     /// OpenCV failed while building the workspace.
     #[error("opencv: {0}")]
     OpenCv(#[from] opencv::Error),
+    /// An image could not be encoded (the diagnostics PNG).
+    #[error(transparent)]
+    Image(#[from] crate::image::ImageError),
 }
 
 /// Retry timing after a camera failure: `first_s`, doubling per failure, at most `max_s`.

@@ -14,7 +14,8 @@ use crate::measure::{MeasureConfig, Quality};
 use crate::pipeline::Method;
 use crate::stereo::Rectifier;
 use crate::synth::Truth;
-use opencv::core::{Mat, Size, Vector};
+use crate::image::{self, Mode};
+use opencv::core::{Mat, Size};
 use opencv::prelude::*;
 use serde::Serialize;
 use std::path::Path;
@@ -36,8 +37,8 @@ pub struct BenchPair {
     pub name: String,
     /// "lab" or "field" (from the truth's preset), or "other".
     pub preset: String,
-    left_png: Vector<u8>,
-    right_png: Vector<u8>,
+    left_png: Vec<u8>,
+    right_png: Vec<u8>,
     left: Mat,
     right: Mat,
     rect: Rectifier,
@@ -50,14 +51,12 @@ impl BenchPair {
         let err = |p: &Path, m: String| EvalError::File { path: p.to_path_buf(), message: m };
         let read = |n: &str| {
             let p = dir.join(n);
-            std::fs::read(&p).map(|b| Vector::<u8>::from_slice(&b)).map_err(|e| err(&p, e.to_string()))
+            std::fs::read(&p).map_err(|e| err(&p, e.to_string()))
         };
         let (left_png, right_png) = (read("left.png")?, read("right.png")?);
-        let decode = |v: &Vector<u8>, n: &str| -> Result<Mat, EvalError> {
-            let m = opencv::imgcodecs::imdecode(v, opencv::imgcodecs::IMREAD_COLOR)?;
-            if m.empty() {
-                return Err(err(&dir.join(n), "not a readable image".into()));
-            }
+        let decode = |v: &[u8], n: &str| -> Result<Mat, EvalError> {
+            let mut m = Mat::default();
+            image::decode(v, Mode::Colour, &mut m).map_err(|e| err(&dir.join(n), e.to_string()))?;
             Ok(m)
         };
         let (left, right) = (decode(&left_png, "left.png")?, decode(&right_png, "right.png")?);
@@ -131,8 +130,8 @@ pub struct Scratch {
 /// Decodes both PNGs from memory (ms).
 fn decode(p: &BenchPair, s: &mut Scratch) -> Result<f64, EvalError> {
     let t = Instant::now();
-    opencv::imgcodecs::imdecode_to(&p.left_png, opencv::imgcodecs::IMREAD_COLOR, &mut s.dl)?;
-    opencv::imgcodecs::imdecode_to(&p.right_png, opencv::imgcodecs::IMREAD_COLOR, &mut s.dr)?;
+    image::decode(&p.left_png, Mode::Colour, &mut s.dl)?;
+    image::decode(&p.right_png, Mode::Colour, &mut s.dr)?;
     Ok(ms(t))
 }
 

@@ -32,4 +32,7 @@ pub enum EvalError {
     /// OpenCV failed while drawing or writing a figure.
     #[error("opencv: {0}")]
     OpenCv(#[from] opencv::Error),
+    /// An image file could not be read or written.
+    #[error(transparent)]
+    Image(#[from] crate::image::ImageError),
 }

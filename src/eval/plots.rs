@@ -7,7 +7,6 @@ use super::run::Pair;
 use super::{EvalError, GroundTruth, TOLERANCE_PX};
 use crate::pipeline::MatchResult;
 use opencv::core::{self, Mat, Point, Rect, Scalar, Size, Vector};
-use opencv::imgcodecs;
 use opencv::imgproc;
 use opencv::prelude::*;
 use std::path::Path;
@@ -28,12 +27,7 @@ fn text(img: &mut Mat, s: &str, x: i32, y: i32, scale: f64, colour: Scalar) -> R
 }
 
 fn write_png(path: &Path, img: &Mat) -> Result<(), EvalError> {
-    let ok = imgcodecs::imwrite(path, img, &Vector::new())?;
-    if ok {
-        Ok(())
-    } else {
-        Err(EvalError::File { path: path.to_path_buf(), message: "OpenCV could not write the PNG".into() })
-    }
+    Ok(crate::image::write_png(path, img)?)
 }
 
 /// One chart: a line per method over the pairs.

@@ -9,7 +9,6 @@ use crate::pipeline::{Geometry, MatchResult, Method, Pipeline, PipelineConfig, T
 use crate::stereo::Rectifier;
 use crate::synth::Truth;
 use opencv::core::Mat;
-use opencv::imgcodecs;
 use opencv::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -70,11 +69,7 @@ fn read_image(p: &Path) -> Result<Mat, EvalError> {
     if !p.is_file() {
         return Err(file_err(p, "missing"));
     }
-    let img = imgcodecs::imread(p, imgcodecs::IMREAD_COLOR).map_err(|e| file_err(p, e))?;
-    if img.empty() {
-        return Err(file_err(p, "not a readable image"));
-    }
-    Ok(img)
+    Ok(crate::image::read(p, crate::image::Mode::Colour)?)
 }
 
 /// Loads a scene folder: `left.png`, `right.png`, `truth.json`, and `calib.yml` when present.

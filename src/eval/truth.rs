@@ -115,7 +115,7 @@ impl DisparityTruth {
         let mut visible = Vec::new();
         let mut known = Vec::new();
         if let Some(m) = mask {
-            let img = opencv::imgcodecs::imread(m, opencv::imgcodecs::IMREAD_GRAYSCALE).map_err(|e| file_err(m, e))?;
+            let img = crate::image::read(m, crate::image::Mode::Grey)?;
             if img.cols() as usize != w || img.rows() as usize != h {
                 return Err(file_err(m, format!("mask is {}x{}, disparity {w}x{h}", img.cols(), img.rows())));
             }

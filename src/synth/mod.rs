@@ -36,6 +36,9 @@ pub enum SynthError {
         /// What went wrong.
         message: String,
     },
+    /// An image file could not be written.
+    #[error(transparent)]
+    Image(#[from] crate::image::ImageError),
 }
 
 /// A rendered pair with its calibration and ground truth.
@@ -160,11 +163,7 @@ impl Scene {
         std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e.to_string()))?;
         for (name, img) in [("left.png", &self.left), ("right.png", &self.right), ("left_mask.png", &self.left_mask)] {
             let p = dir.join(name);
-            let params = opencv::core::Vector::<i32>::from_slice(&[opencv::imgcodecs::IMWRITE_PNG_COMPRESSION, 9]);
-            let ok = opencv::imgcodecs::imwrite(&p, img, &params)?;
-            if !ok {
-                return Err(file_err(&p, "OpenCV could not write the PNG".into()));
-            }
+            crate::image::write_png(&p, img)?;
         }
         let p = dir.join("calib.yml");
         self.calib.save(&p).map_err(|e| file_err(&p, e.to_string()))?;
