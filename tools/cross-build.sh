@@ -54,6 +54,8 @@ esac
 step() { printf '\n== %s\n' "$*"; }
 now() { date +%s; }
 t_start=$(now)
+# Build output: cargo's own choice (CARGO_TARGET_DIR when set, else target/).
+tdir=${CARGO_TARGET_DIR:-target}
 
 # ---------------------------------------------------------------------------------------------
 # 1. Tools. apt packages only when one is missing (apt-get needs root; say so instead of failing
@@ -102,7 +104,7 @@ t_=$(echo "$target" | tr '-' '_')
 cross_env=(
   "OPENCV_INCLUDE_PATHS=/usr/include/opencv4,/usr/include/$host_multiarch/opencv4"
   "OPENCV_LINK_PATHS=$sysroot/links"
-  "OPENCV_LINK_LIBS=opencv_ximgproc,opencv_imgcodecs,opencv_calib3d,opencv_features2d,opencv_flann,opencv_imgproc,opencv_core"
+  "OPENCV_LINK_LIBS=opencv_calib3d,opencv_features2d,opencv_flann,opencv_imgproc,opencv_core"
   "CARGO_TARGET_${T}_LINKER=$gnu-gcc"
   "CC_${t_}=$gnu-gcc"
   "CXX_${t_}=$gnu-g++"
@@ -122,7 +124,7 @@ step "cargo build --release --target $target"
 t0=$(now)
 with_cross_env cargo build --release --target "$target"
 t_build=$(( $(now) - t0 ))
-bin="target/$target/release/icesight"
+bin="$tdir/$target/release/icesight"
 size=$(stat -c %s "$bin")
 stripped=$(mktemp)
 "$gnu-strip" -o "$stripped" "$bin"
@@ -160,7 +162,7 @@ if [[ $do_measure -eq 1 ]]; then
     # The host build shares target/release with everyone else; cargo's lock serialises it, and
     # the cross variables are not in this environment.
     cargo build --release
-    host_json=$(target/release/icesight "${margs[@]}")
+    host_json=$("$tdir/release/icesight" "${margs[@]}")
     arm_json=$(run_arm "$bin" "${margs[@]}")
     # The first "diameter_mm" anywhere in the JSON (object or array of objects, nested or not).
     extract='
