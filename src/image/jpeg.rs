@@ -105,14 +105,30 @@ pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), Imag
     let pitch = c_int::try_from(pitch).map_err(|_| ImageError::BadSize { width: w.into(), height: h.into() })?;
     // `header` accepted the length already.
     let len = bytes.len() as c_ulong;
-    // SAFETY: `out` is `h` rows `pitch` bytes apart of `w` pixels of `pf`'s size (3 or 1 bytes),
-    // which is exactly what TurboJPEG writes; it reads at most `len` bytes of `bytes`.
-    let r = unsafe { tjDecompress2(tj.0, bytes.as_ptr(), len, out.data_mut(), w as c_int, pitch, h as c_int, pf, 0) };
-    // SAFETY: the instance is live.
-    if r != 0 && unsafe { tjGetErrorCode(tj.0) } != TJERR_WARNING {
+    let run = |out: &mut Mat| {
+        // SAFETY: `out` is `h` rows `pitch` bytes apart of `w` pixels of `pf`'s size (3 or 1
+        // bytes), which is exactly what TurboJPEG writes; it reads at most `len` bytes of `bytes`.
+        let r = unsafe { tjDecompress2(tj.0, bytes.as_ptr(), len, out.data_mut(), w as c_int, pitch, h as c_int, pf, 0) };
+        // SAFETY: the instance is live.
+        (r == 0, unsafe { tjGetErrorCode(tj.0) } == TJERR_WARNING)
+    };
+    let (ok, warned) = run(out);
+    if ok {
+        return Ok(());
+    }
+    if !warned {
         return Err(ImageError::Corrupt { format: "JPEG", message: tj.message() });
     }
-    Ok(())
+    // Warnings (damaged data): TurboJPEG also reports a fatal error that follows a warning as a
+    // warning, with rows possibly unwritten. Decode once more into a zeroed buffer, so that rows
+    // the decoder never reached are black, never the previous frame's.
+    out.set_to(&opencv::core::Scalar::all(0.0), &opencv::core::no_array())?;
+    let (ok, warned) = run(out);
+    if ok || warned {
+        Ok(())
+    } else {
+        Err(ImageError::Corrupt { format: "JPEG", message: tj.message() })
+    }
 }
 
 /// Encodes an 8-bit grey or BGR `img` into `out` at `quality` (clamped to 1–100).

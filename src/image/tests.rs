@@ -84,6 +84,12 @@ fn corrupt_truncated_and_oversized_inputs_are_errors() {
         assert!(decode(bytes, Mode::Colour, &mut out).is_err(), "{} bytes decoded", bytes.len());
         assert!(out.empty(), "a failed decode leaves no older image behind");
     }
+    // A JPEG cut inside its entropy-coded data decodes with artefacts (a libjpeg warning), as
+    // through imgcodecs.
+    let sos = jpg.windows(2).position(|w| w == [0xFF, 0xDA]).unwrap();
+    decode(&jpg[..(sos + jpg.len()) / 2], Mode::Colour, &mut out).unwrap();
+    assert_eq!((out.cols(), out.rows(), out.typ()), (32, 32, CV_8UC3));
+    assert!(decode(&jpg[..sos], Mode::Colour, &mut out).is_err(), "no scan at all: an error");
     // A JPEG whose frame header claims 65000×65000: rejected before anything is allocated.
     let sof = jpg.windows(2).position(|w| w == [0xFF, 0xC0]).unwrap();
     let mut huge = jpg.clone();
