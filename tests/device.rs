@@ -313,7 +313,7 @@ fn two_lanes_measure_exactly_as_one() {
     use opencv::prelude::*;
     for scene in ["lab-1", "lab-2-raw-dim"] {
         let pair = crate::common::fixtures().join(scene);
-        let read = |f: &str| opencv::imgcodecs::imread(pair.join(f), opencv::imgcodecs::IMREAD_COLOR).expect("image");
+        let read = |f: &str| icesight::image::read(pair.join(f), icesight::image::Mode::Colour).expect("image");
         let (left, right) = (read("left.png"), read("right.png"));
         let calib = icesight::calib::StereoCalib::load(&pair.join("calib.yml")).expect("calib");
         let rect = icesight::stereo::Rectifier::new(&calib, left.cols() as u32, left.rows() as u32).expect("rect");
