@@ -1,10 +1,10 @@
 //! Silhouette edges with subpixel precision at stations along the conductor axis.
 //!
 //! At each station the intensity profile across the band is sampled (averaged over a few pixels
-//! along the axis); each edge is first found as the gradient maximum, then placed where the profile
-//! crosses the local mid-level between straight-line fits of the inside and outside levels. On a
-//! box-filtered (supersampled or blurred) step that crossing is the true edge even when shading
-//! varies inside, which a gradient peak is not.
+//! along the axis); each edge is the gradient maximum near the expected edge, placed at the vertex
+//! of the parabola through the gradient. The silhouette is where the object ends, so when a step
+//! seen along the whole line lies outside the strongest one (a lit rim in fog, with the shading
+//! drop inside it the stronger step), the outer step is the edge (see [`outer_step`]).
 
 use super::locate::{Band, Gray, Line};
 use super::MeasureError;
@@ -62,25 +62,202 @@ pub struct EdgeScratch {
     ra: Vec<f64>,
     rb: Vec<f64>,
     second: Silhouette,
+    steps: Vec<StationSteps>,
+}
+
+/// How an edge is chosen among the gradient extrema of a station's search range.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Pick {
+    /// The largest gradient.
+    Strongest,
+    /// The outermost significant gradient extremum (within [`OUTER_SEARCH_PX`]): used where
+    /// [`outer_step`] found a step all along the line outside the strongest one.
+    Outermost,
 }
 
 /// Finds both silhouette edges along the band into `out`: a first pass around the located lines,
 /// then a second, narrower pass around the lines fitted to the first (the located lines may be a
 /// pixel or two off and not quite parallel to the true edges, which matters at the ends of the
-/// frame). On an error `out` holds nothing of use.
+/// frame). A fitted line with a step seen along the whole line outside it (see [`outer_step`]) is
+/// moved out to that step before the second pass, which then takes each station's outermost
+/// significant step there. On an error `out` holds nothing of use.
 pub fn find_edges(img: &Gray, band: &Band, p: &EdgeParams, scratch: &mut EdgeScratch, out: &mut Silhouette) -> Result<(), MeasureError> {
-    let EdgeScratch { profile, ra, rb, second } = scratch;
-    find_edges_once(img, band, p, profile, (ra, rb), out)?;
-    let refined = Band::from_edges(out.a.line, out.b.line.aligned_to(&out.a.line));
-    if find_edges_once(img, &refined, &EdgeParams { search_px: 2.0, ..*p }, profile, (ra, rb), second).is_ok() {
+    let EdgeScratch { profile, ra, rb, second, steps } = scratch;
+    find_edges_once(img, band, p, [Pick::Strongest; 2], profile, (ra, rb), out)?;
+    let mut refined = Band::from_edges(out.a.line, out.b.line.aligned_to(&out.a.line));
+    let mut picks = [Pick::Strongest; 2];
+    let shift_a = outer_step(img, &refined, &refined.edge_a, -1.0, p, steps);
+    let shift_b = outer_step(img, &refined, &refined.edge_b, 1.0, p, steps);
+    if shift_a.is_some() || shift_b.is_some() {
+        let (mut a, mut b) = (refined.edge_a, refined.edge_b);
+        if let Some(l) = shift_a {
+            a = l;
+            picks[0] = Pick::Outermost;
+        }
+        if let Some(l) = shift_b {
+            b = l;
+            picks[1] = Pick::Outermost;
+        }
+        refined = Band::from_edges(a, b);
+    }
+    if find_edges_once(img, &refined, &EdgeParams { search_px: 2.0, ..*p }, picks, profile, (ra, rb), second).is_ok() {
         std::mem::swap(out, second);
     }
     Ok(())
 }
 
-/// One pass of [`find_edges`]; `profile` and `ratios` (each edge's texture-to-contrast ratios)
-/// are scratch space.
-fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams, profile: &mut Vec<f64>, ratios: (&mut Vec<f64>, &mut Vec<f64>), out: &mut Silhouette) -> Result<(), MeasureError> {
+/// Fraction of the stations at which a step must be seen for it to be a line along the
+/// conductor: a silhouette is seen all along (in a majority of stations even where the ice is about
+/// as bright as the background), a texture step of the background only here and there.
+pub const MIN_LINE_SUPPORT: f64 = 0.5;
+
+/// Least distance (px) of an outer step from the strongest edge for it to be a step of its own:
+/// the central-difference gradient of a single box-filtered step spans ±1 px around it.
+pub const MIN_OUTER_SEPARATION_PX: f64 = 2.0;
+
+/// Half-width (px) of the second pass's search around a line moved out by [`outer_step`]: the
+/// line is known to a fraction of a pixel, and the stronger step lies at least
+/// [`MIN_OUTER_SEPARATION_PX`] inside it.
+pub const OUTER_SEARCH_PX: f64 = 1.0;
+
+/// Samples across the edge [`outer_step`] reads per station, 1 px apart, the first
+/// `OUTER_INSIDE` px inside the strongest line: steps are found from 1 px inside it to
+/// `OUTER_SAMPLES − OUTER_INSIDE − 3` px outside.
+const OUTER_SAMPLES: usize = 20;
+/// Distances of the candidate outer lines from the strongest (0.5 px apart, from 0): up to 1 px
+/// short of the farthest step found (at most 63: one bit each in a station's mask).
+const OUTER_DISTANCES: usize = 2 * (OUTER_SAMPLES - OUTER_INSIDE - 4) + 1;
+/// Tilts of the candidate lines, 0.5 px apart: their distance from the strongest line changes by
+/// up to ±3 px between the middle and either end of the stations. The strongest line, fitted to
+/// stations that took sometimes the outer and sometimes the inner step, need not be parallel to
+/// either.
+const OUTER_TILTS: usize = 13;
+/// See [`OUTER_SAMPLES`].
+const OUTER_INSIDE: usize = 3;
+/// Most steps [`outer_step`] keeps per station.
+const MAX_STEPS: usize = 10;
+
+/// One station's steps for [`outer_step`]: its position along the axis (px) and the subpixel
+/// distances outward of the strongest line of its significant gradient maxima.
+pub(super) type StationSteps = (f64, heapless::Vec<f64, MAX_STEPS>);
+
+/// The line outside `edge` (aligned to the band's normal) along which a majority of the band's
+/// stations ([`MIN_LINE_SUPPORT`]) see a step within ±1 px, the outermost such line, when it lies
+/// at least [`MIN_OUTER_SEPARATION_PX`] outside `edge` in the middle of the stations; `None` when
+/// the strongest line is the outermost. `outward` is −1 when the outside of `edge` lies at smaller
+/// offsets along the band's normal, +1 when at larger; `steps` is scratch space.
+///
+/// A step is a local maximum of the gradient's magnitude at least the gradient of a box-filtered
+/// step of `p.min_contrast` (half of it), of either sign: a lit rim or a shaded limb may be
+/// brighter or darker than the background, and the sign may change along the line. A background
+/// texture has steps outside the silhouette too, but not on one line at more stations than a
+/// silhouette (see the body). The search reaches `(OUTER_DISTANCES − 1) / 2` = 13 px out:
+/// a shading boundary may lie well inside the conductor (in generated fog, 9 px inside the lit limb
+/// of a 19 px wide conductor, with the located line on it), and only the outside is searched.
+fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams, steps: &mut Vec<StationSteps>) -> Option<Line> {
+    let (nx, ny) = band.axis.normal();
+    let (tx, ty) = band.axis.direction();
+    let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
+    let diag = ((img.width * img.width + img.height * img.height) as f64).sqrt();
+    let g_min = 0.5 * p.min_contrast;
+    steps.clear();
+    let mut s = -diag;
+    'station: while s < diag {
+        let here = s;
+        let (cx, cy) = (x0 + s * tx, y0 + s * ty);
+        s += p.station_step_px;
+        // Samples at whole pixels outward from the edge line, averaged along the axis.
+        let expect = -edge.distance(cx, cy);
+        let mut q = [0.0; OUTER_SAMPLES];
+        for (j, v) in q.iter_mut().enumerate() {
+            let o = expect + outward * (j as f64 - OUTER_INSIDE as f64);
+            let mut acc = 0.0;
+            for k in -p.along_half_px..=p.along_half_px {
+                let Some(x) = img.sample(cx + k as f64 * tx + o * nx, cy + k as f64 * ty + o * ny) else { continue 'station };
+                acc += x;
+            }
+            *v = acc / (2 * p.along_half_px + 1) as f64;
+        }
+        let mut g = [0.0; OUTER_SAMPLES];
+        for j in 1..OUTER_SAMPLES - 1 {
+            g[j] = (0.5 * (q[j + 1] - q[j - 1])).abs();
+        }
+        let mut found = heapless::Vec::new();
+        for j in 2..OUTER_SAMPLES - 2 {
+            if g[j] >= g_min && g[j] >= g[j - 1] && g[j] >= g[j + 1] {
+                let den = g[j - 1] - 2.0 * g[j] + g[j + 1];
+                let off = if den.abs() > 1e-12 { 0.5 * (g[j - 1] - g[j + 1]) / den } else { 0.0 };
+                // Full only with more than MAX_STEPS maxima across 16 px: the innermost are kept.
+                let _ = found.push(j as f64 - OUTER_INSIDE as f64 + off.clamp(-0.5, 0.5));
+            }
+        }
+        steps.push((here, found));
+    }
+    let (first, last) = (steps.first()?.0, steps.last()?.0);
+    let (mid, half) = (0.5 * (first + last), (0.5 * (last - first)).max(1.0));
+    // Candidate lines: distance c = 0.5 b px outward in the middle of the stations, c ± m at the
+    // ends. support[i][b]: stations with a step within ±1 px of the line (tilt i, distance b).
+    let mut support = [[0usize; OUTER_DISTANCES]; OUTER_TILTS];
+    for (i, row) in support.iter_mut().enumerate() {
+        let m = 0.5 * (i as f64 - (OUTER_TILTS / 2) as f64);
+        for (at, found) in steps.iter() {
+            // The distances this station supports, one bit each (a station counts once).
+            let mut seen = 0u64;
+            for v in found {
+                let w = v - m * (at - mid) / half;
+                let lo = (2.0 * (w - 1.0)).ceil().max(0.0);
+                let hi = (2.0 * (w + 1.0)).floor().min((OUTER_DISTANCES - 1) as f64);
+                if hi >= lo {
+                    seen |= ((1u64 << (hi as u32 + 1)) - 1) & !((1u64 << lo as u32) - 1);
+                }
+            }
+            while seen != 0 {
+                row[seen.trailing_zeros() as usize] += 1;
+                seen &= seen - 1;
+            }
+        }
+    }
+    // An outer line must be seen by a majority of the stations, and by at least as many as the
+    // strongest line itself: where that one is a single step seen all along it is the silhouette,
+    // and only where the stations took sometimes one step and sometimes another is it not.
+    let own = support[OUTER_TILTS / 2][0] as f64;
+    let need = (MIN_LINE_SUPPORT * steps.len() as f64).max(own);
+    let reach = (OUTER_DISTANCES - 1) as f64 * 0.5;
+    let mut best: Option<(f64, f64, usize)> = None;
+    // From outside in: the first distance a majority sees, then on to where that support peaks.
+    let lowest = (2.0 * MIN_OUTER_SEPARATION_PX) as usize;
+    for b in (lowest..OUTER_DISTANCES).rev() {
+        let c = 0.5 * b as f64;
+        for (i, row) in support.iter().enumerate() {
+            let (m, n) = (0.5 * (i as f64 - (OUTER_TILTS / 2) as f64), row[b]);
+            if n as f64 >= need && best.map_or(true, |b| n > b.2) && best.map_or(true, |b| b.0 - c <= 1.0) {
+                best = Some((c, m, n));
+            }
+        }
+        if best.is_some_and(|b| b.0 - c > 1.0) {
+            break;
+        }
+    }
+    let (c, m, _) = best?;
+    if c >= reach {
+        // Seen at the end of the range: a line further out cannot be ruled out.
+        return None;
+    }
+    // The line through its two ends, in image coordinates.
+    let end = |at: f64| {
+        let (cx, cy) = (x0 + at * tx, y0 + at * ty);
+        let o = -edge.distance(cx, cy) + outward * (c + m * (at - mid) / half);
+        (cx + o * nx, cy + o * ny)
+    };
+    let ((xa, ya), (xb, yb)) = (end(first), end(last));
+    let theta = (xb - xa).atan2(-(yb - ya));
+    let line = Line { theta, rho: theta.cos() * xa + theta.sin() * ya };
+    Some(line.aligned_to(edge))
+}
+
+/// One pass of [`find_edges`], choosing each edge (a, b) as `picks` says; `profile` and `ratios`
+/// (each edge's texture-to-contrast ratios) are scratch space.
+fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams, picks: [Pick; 2], profile: &mut Vec<f64>, ratios: (&mut Vec<f64>, &mut Vec<f64>), out: &mut Silhouette) -> Result<(), MeasureError> {
     let (nx, ny) = band.axis.normal();
     let (tx, ty) = band.axis.direction();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
@@ -127,8 +304,8 @@ fn find_edges_once(img: &Gray, band: &Band, p: &EdgeParams, profile: &mut Vec<f6
                 *v = acc / (2 * p.along_half_px + 1) as f64;
             }
         }
-        let ea = edge_in_profile(profile, reach, -ha, p, -1.0);
-        let eb = edge_in_profile(profile, reach, -hb, p, 1.0);
+        let ea = edge_in_profile(profile, reach, -ha, p, -1.0, picks[0]);
+        let eb = edge_in_profile(profile, reach, -hb, p, 1.0, picks[1]);
         if let (Some((oa, qa)), Some((ob, qb))) = (ea, eb) {
             pa.push((cx + oa * nx, cy + oa * ny));
             pb.push((cx + ob * nx, cy + ob * ny));
@@ -159,25 +336,46 @@ const PROFILE_MARGIN: isize = 7;
 /// edge whatever the two levels are, so bright ice against a bright sky is not biased towards
 /// either side, as a mid-level crossing would be when texture moves the inside level.
 /// Returns the offset and the ratio of the inside texture's spread to the edge contrast.
-fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outward: f64) -> Option<(f64, f64)> {
+///
+/// With [`Pick::Outermost`] the edge is the outermost gradient maximum within [`OUTER_SEARCH_PX`]
+/// of `expect` whose magnitude is at least that of a box-filtered step of `p.min_contrast` (half
+/// of it), and that step's contrast is twice its gradient: inside a lit rim the levels 2–4 px in
+/// are already the shading's, not the step's.
+fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outward: f64, pick: Pick) -> Option<(f64, f64)> {
     // Only pixels within PROFILE_MARGIN of the search range hold samples (see find_edges_once).
     let px = |k: isize| -> Option<f64> { (k >= 0 && (k as usize) < prof.len()).then(|| prof[k as usize]) };
     let offset = |k: f64| -reach + k;
     let k_of = |o: f64| (o + reach).round() as isize;
     let grad = |k: isize| -> Option<f64> { Some(0.5 * (px(k + 1)? - px(k - 1)?)) };
-    let (lo, hi) = (k_of(expect - p.search_px), k_of(expect + p.search_px));
-    let mut best: Option<(f64, isize)> = None;
-    for k in lo..=hi {
-        let Some(g) = grad(k) else { continue };
-        if best.map_or(true, |b| g.abs() > b.0.abs()) {
-            best = Some((g, k));
+    let (g0, k) = match pick {
+        Pick::Strongest => {
+            let (lo, hi) = (k_of(expect - p.search_px), k_of(expect + p.search_px));
+            let mut best: Option<(f64, isize)> = None;
+            for k in lo..=hi {
+                let Some(g) = grad(k) else { continue };
+                if best.map_or(true, |b| g.abs() > b.0.abs()) {
+                    best = Some((g, k));
+                }
+            }
+            best?
         }
-    }
-    let (g0, k) = best?;
+        Pick::Outermost => {
+            let (lo, hi) = (k_of(expect - OUTER_SEARCH_PX), k_of(expect + OUTER_SEARCH_PX));
+            let significant = |k: isize| -> Option<(f64, isize)> {
+                let g = grad(k)?;
+                (g.abs() >= 0.5 * p.min_contrast && g.abs() >= grad(k - 1)?.abs() && g.abs() >= grad(k + 1)?.abs()).then_some((g, k))
+            };
+            if outward < 0.0 { (lo..=hi).find_map(significant)? } else { (lo..=hi).rev().find_map(significant)? }
+        }
+    };
     // Contrast across the edge: the outside and inside levels 2–4 px away.
     let level = |dir: f64| -> Option<f64> { Some((px(k + (2.0 * dir) as isize)? + px(k + (3.0 * dir) as isize)? + px(k + (4.0 * dir) as isize)?) / 3.0) };
     let (out, inn) = (level(outward)?, level(-outward)?);
-    if (inn - out).abs() < p.min_contrast {
+    let contrast = match pick {
+        Pick::Strongest => (inn - out).abs(),
+        Pick::Outermost => 2.0 * g0.abs(),
+    };
+    if contrast < p.min_contrast {
         return None;
     }
     let mut found = [0.0; 5];
@@ -196,7 +394,7 @@ fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outwar
     }
     let den = gm - 2.0 * g + gp;
     let off = if den.abs() > 1e-12 { 0.5 * (gm - gp) / den } else { 0.0 };
-    Some((offset(k as f64 + off.clamp(-0.5, 0.5)), spread / (inn - out).abs()))
+    Some((offset(k as f64 + off.clamp(-0.5, 0.5)), spread / contrast))
 }
 
 fn median(v: &mut [f64]) -> f64 {
