@@ -208,3 +208,34 @@ fn snow_streaks_do_not_hide_the_conductor_from_the_locator() {
     });
     assert!(found, "no right band on the conductor's silhouettes");
 }
+
+/// Issue 4, field scene in fog: the lit top limb is a rim 1–3 px wide a few tens of grey levels
+/// above the fog, with the shading drop inside it the stronger step, so the edge search took the
+/// drop (4–9 px inside, where the locator's line also lay) and the scene was invalid
+/// (`edges_not_found`). The silhouette is now the outermost step seen along the whole line: the
+/// left silhouettes lie within half a pixel (median) of the exact ones and the diameter is a
+/// number within 1.5 mm (−0.54 and −0.38 mm when written), flagged degraded at most, not invalid.
+#[test]
+fn a_lit_rim_in_fog_is_the_silhouette_not_the_shading_inside_it() {
+    for seed in [3, 4] {
+        let mut cfg = SceneConfig::preset(Preset::Field, seed);
+        cfg.fog_density = 0.05;
+        let (m, d, scene, rect) = run(&cfg);
+        let err = m.diameter_mm - scene.truth.diameter_m * 1000.0;
+        eprintln!("field fog seed {seed}: D {:.3} ± {:.3} mm (error {err:+.3}), {:?} {:?}", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason);
+        assert_ne!(m.quality, Quality::Invalid, "seed {seed}: {:?}", m.reason);
+        assert!(err.abs() < 1.5, "seed {seed}: error {err:+.3} mm");
+        let (sil, _) = d.silhouettes.expect("silhouettes");
+        for (name, e) in [("a", &sil.a), ("b", &sil.b)] {
+            let mut errs: Vec<f64> = e.points.iter().filter_map(|&(x, y)| {
+                let (u, v) = rect.left_to_input(x, y);
+                let (top, bottom) = scene.truth.silhouette_rows(Eye::Left, u)?;
+                Some((v - top).abs().min((v - bottom).abs()))
+            }).collect();
+            errs.sort_by(f64::total_cmp);
+            let median = errs[errs.len() / 2];
+            eprintln!("  edge {name}: median error {median:.3} px over {}", errs.len());
+            assert!(median < 0.5, "seed {seed}, edge {name}: median edge error {median:.3} px");
+        }
+    }
+}
