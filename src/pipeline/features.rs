@@ -253,12 +253,24 @@ impl Features {
             if let Some((sift, _)) = self.sift.as_mut() {
                 let room = (cap - out.orb_kp.len() as i32).max(0);
                 if !cfg.sift_describes_all {
-                    // One scale space for both: `detect` then `compute` builds it twice (a third of
-                    // the stage). OpenCV's own `nfeatures` cap would apply before the mask, so the
-                    // cap is ours, after it.
-                    sift.detect_and_compute(grey, mask, &mut out.sift_kp, &mut out.sift_desc, false)?;
-                    if out.sift_kp.len() as i32 > room {
-                        self.retain_strongest(room as usize, &mut out.sift_kp, &mut out.sift_desc)?;
+                    if !mask.empty() {
+                        // A crop masked to the conductor holds fewer points than the cap: one
+                        // scale space for both, where `detect` then `compute` builds it twice (a
+                        // third of the stage). OpenCV's own `nfeatures` cap would apply before the
+                        // mask, so the cap is ours, after it.
+                        sift.detect_and_compute(grey, mask, &mut out.sift_kp, &mut out.sift_desc, false)?;
+                        if out.sift_kp.len() as i32 > room {
+                            retain_strongest(&mut self.order, &mut self.kept_desc, room as usize, &mut out.sift_kp, Some(&mut out.sift_desc))?;
+                        }
+                    } else {
+                        // A whole frame holds thousands: describe only the strongest.
+                        sift.detect(grey, &mut out.sift_kp, mask)?;
+                        if out.sift_kp.len() as i32 > room {
+                            retain_strongest(&mut self.order, &mut self.kept_desc, room as usize, &mut out.sift_kp, None)?;
+                        }
+                        if !out.sift_kp.is_empty() {
+                            sift.compute(grey, &mut out.sift_kp, &mut out.sift_desc)?;
+                        }
                     }
                     return finish(out, offset);
                 }
@@ -281,28 +293,31 @@ impl Features {
         }
         finish(out, offset)
     }
+}
 
-    /// Keeps the `n` key points of strongest response (ties: the earlier one) with their
-    /// descriptor rows, in their original order.
-    fn retain_strongest(&mut self, n: usize, kps: &mut Vector<KeyPoint>, desc: &mut Mat) -> Result<(), PipelineError> {
-        let order = &mut self.order;
-        order.clear();
-        order.extend(kps.iter().enumerate().map(|(i, k)| (k.response(), i)));
-        order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        order.truncate(n);
-        order.sort_by_key(|&(_, i)| i);
-        if self.kept_desc.rows() != n as i32 || self.kept_desc.cols() != desc.cols() || self.kept_desc.typ() != desc.typ() {
-            self.kept_desc = Mat::new_rows_cols_with_default(n as i32, desc.cols(), desc.typ(), core::Scalar::all(0.0))?;
-        }
-        let mut kept = Vector::<KeyPoint>::with_capacity(n);
-        for (row, &(_, i)) in order.iter().enumerate() {
-            kept.push(kps.get(i)?);
-            desc.row(i as i32)?.copy_to(&mut self.kept_desc.row_mut(row as i32)?)?;
-        }
-        *kps = kept;
-        std::mem::swap(desc, &mut self.kept_desc);
-        Ok(())
+/// Keeps the `n` key points of strongest response (ties: the earlier one) in their original order,
+/// with their descriptor rows when `desc` is given (`spare` takes the old rows).
+fn retain_strongest(order: &mut Vec<(f32, usize)>, spare: &mut Mat, n: usize, kps: &mut Vector<KeyPoint>, desc: Option<&mut Mat>) -> Result<(), PipelineError> {
+    order.clear();
+    order.extend(kps.iter().enumerate().map(|(i, k)| (k.response(), i)));
+    order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    order.truncate(n);
+    order.sort_by_key(|&(_, i)| i);
+    let mut kept = Vector::<KeyPoint>::with_capacity(n);
+    for &(_, i) in order.iter() {
+        kept.push(kps.get(i)?);
     }
+    *kps = kept;
+    if let Some(desc) = desc {
+        if spare.rows() != n as i32 || spare.cols() != desc.cols() || spare.typ() != desc.typ() {
+            *spare = Mat::new_rows_cols_with_default(n as i32, desc.cols(), desc.typ(), core::Scalar::all(0.0))?;
+        }
+        for (row, &(_, i)) in order.iter().enumerate() {
+            desc.row(i as i32)?.copy_to(&mut spare.row_mut(row as i32)?)?;
+        }
+        std::mem::swap(desc, spare);
+    }
+    Ok(())
 }
 
 /// Moves the key points by the ROI's origin into working-image pixels.
@@ -359,13 +374,14 @@ mod tests {
 
     #[test]
     fn detect_and_compute_equals_detect_then_compute() {
-        // One scale space for detection and description gives the same points and descriptors as
-        // OpenCV's two calls (under the cap).
+        // Masked (a crop): one scale space for detection and description gives the same points
+        // and descriptors as OpenCV's two calls (under the cap).
         let img = super::super::enhance::msr::tests::texture(240, 160);
+        let all = Mat::new_rows_cols_with_default(img.rows(), img.cols(), opencv::core::CV_8UC1, core::Scalar::all(255.0)).unwrap();
         let cfg = FeatureConfig::default();
         let mut f = Features::default();
         let mut set = FeatureSet::default();
-        f.detect(&cfg, &img, None, (0, 0), &mut set).unwrap();
+        f.detect(&cfg, &img, Some(&all), (0, 0), &mut set).unwrap();
         let mut sift = SIFT::create(0, 3, cfg.sift_contrast_threshold, cfg.sift_edge_threshold, 1.6).unwrap();
         let (mut kp, mut desc) = (Vector::<KeyPoint>::new(), Mat::default());
         sift.detect(&img, &mut kp, &Mat::default()).unwrap();
@@ -379,7 +395,7 @@ mod tests {
         assert_eq!(diff, 0.0);
         // Over the cap: the strongest kept, with their own descriptor rows.
         let capped = FeatureConfig { max_per_image: 10, ..cfg.clone() };
-        f.detect(&capped, &img, None, (0, 0), &mut set).unwrap();
+        f.detect(&capped, &img, Some(&all), (0, 0), &mut set).unwrap();
         assert_eq!((set.sift_kp.len(), set.sift_desc.rows()), (10, 10));
         let mut responses: Vec<f32> = kp.iter().map(|k| k.response()).collect();
         responses.sort_by(|a, b| b.total_cmp(a));
@@ -389,6 +405,13 @@ mod tests {
             let d = opencv::core::norm2(&set.sift_desc.row(row as i32).unwrap(), &desc.row(i as i32).unwrap(), opencv::core::NORM_INF, &Mat::default()).unwrap();
             assert_eq!(d, 0.0, "descriptor row {row} is not its key point's");
         }
+        // Unmasked (a whole frame): the same strongest points, described after the cut.
+        let (mut whole, mut capped_masked) = (FeatureSet::default(), Vec::new());
+        capped_masked.extend(set.sift_kp.iter().map(|k| (k.pt().x, k.pt().y, k.angle())));
+        f.detect(&capped, &img, None, (0, 0), &mut whole).unwrap();
+        assert_eq!((whole.sift_kp.len(), whole.sift_desc.rows()), (10, 10));
+        let points: Vec<(f32, f32, f32)> = whole.sift_kp.iter().map(|k| (k.pt().x, k.pt().y, k.angle())).collect();
+        assert_eq!(points, capped_masked);
     }
 
     #[test]
