@@ -239,12 +239,6 @@ impl Pipeline {
         &self.cfg
     }
 
-    /// The rectified pair of the last [`Pipeline::run_into`] with a calibrated geometry (empty
-    /// `Mat`s otherwise): the measurement works on these, so a frame is remapped once.
-    pub fn rectified(&self) -> (&Mat, &Mat) {
-        (&self.rect[0], &self.rect[1])
-    }
-
     /// The last run's kept matches in the rectified frame (unscaled), as
     /// `[x_left, y_left, x_right, y_right]`, appended to `out`.
     pub fn kept_rectified(&self, out: &mut Vec<[f64; 4]>) {
@@ -288,7 +282,6 @@ impl Pipeline {
 
     /// As [`Pipeline::run_into`] with a calibrated `geom`, on a pair the caller has already
     /// rectified with it (so that the measurement can share the remap and run alongside).
-    /// [`Pipeline::rectified`] is then left empty.
     pub fn run_rectified_into(&mut self, left: &Mat, right: &Mat, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
         let t0 = Instant::now();
         out.clear();
