@@ -3,7 +3,7 @@
 
 use super::cylinder::{self, CylinderFit, FitFailure, FitScratch, TangentPlane};
 use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette};
-use super::locate::{Band, Gray};
+use super::locate::{Band, Gray, MAX_HYPOTHESES};
 use super::run::MeasureConfig;
 use super::texture::{correlate, outside_agreement, RectMatch, TextureParams, TextureScratch};
 use super::workspace::Timings;
@@ -39,10 +39,13 @@ pub(super) struct Traced {
     left_pair: bool,
 }
 
-/// Buffers shared by the hypotheses: edge, texture and fit scratch, and the surface points.
+/// Buffers shared by the hypotheses: edge, texture and fit scratch, the surface points, and each
+/// located band's silhouettes (a band is paired with every band of the other image whose axis
+/// agrees, and its edges are found once).
 #[derive(Default)]
 pub(super) struct Scratch {
     edges: EdgeScratch,
+    traced_edges: [[(Silhouette, Option<bool>); MAX_HYPOTHESES]; 2],
     texture: TextureScratch,
     fit: FitScratch,
     points: Vec<Point3<f64>>,
@@ -73,22 +76,49 @@ fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64
     })
 }
 
-/// Edges and texture for one pair of located bands, into `a` (`a.traced`): everything but the
-/// cylinder, which [`fit`] adds once the key-point matches are known.
+impl Scratch {
+    /// Forgets the silhouettes of the last measurement's bands (their lists are kept).
+    pub(super) fn new_bands(&mut self) {
+        for side in &mut self.traced_edges {
+            for (_, found) in side.iter_mut() {
+                *found = None;
+            }
+        }
+    }
+
+    /// The silhouettes of band `index` of one image (`side` 0 left, 1 right) into `out`, found
+    /// on first use; false when they were not found.
+    fn edges_of(&mut self, side: usize, index: usize, img: &Gray, band: &Band, ep: &EdgeParams, out: &mut Silhouette) -> bool {
+        let Some((sil, found)) = self.traced_edges.get_mut(side).and_then(|s| s.get_mut(index)) else {
+            return find_edges(img, band, ep, &mut self.edges, out).is_ok();
+        };
+        let ok = *found.get_or_insert_with(|| find_edges(img, band, ep, &mut self.edges, sil).is_ok());
+        if ok {
+            out.copy_from(sil);
+        }
+        ok
+    }
+}
+
+/// Edges and texture for one pair of located bands (`bands`, with their indices among their
+/// image's hypotheses), into `a` (`a.traced`): everything but the cylinder, which [`fit`] adds
+/// once the key-point matches are known.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn trace(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) {
+pub(super) fn trace(gl: &Gray, gr: &Gray, bands: ((usize, Band), (usize, Band)), rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) {
     a.fit = None;
-    a.bands = (band_l, band_r);
-    a.traced = trace_inner(gl, gr, band_l, band_r, rect, cfg, s, a, times);
+    a.bands = (bands.0 .1, bands.1 .1);
+    a.traced = trace_inner(gl, gr, bands, rect, cfg, s, a, times);
 }
 
 #[allow(clippy::too_many_arguments)]
-fn trace_inner(gl: &Gray, gr: &Gray, band_l: Band, band_r: Band, rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<Traced, Measurement> {
+fn trace_inner(gl: &Gray, gr: &Gray, ((il, band_l), (ir, band_r)): ((usize, Band), (usize, Band)), rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<Traced, Measurement> {
     let t1 = Instant::now();
     let ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
     let edges_failed = |stations: usize| Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) };
-    find_edges(gl, &band_l, &ep, &mut s.edges, &mut a.sil_l).map_err(|_| edges_failed(0))?;
-    find_edges(gr, &band_r, &ep, &mut s.edges, &mut a.sil_r).map_err(|_| edges_failed(0))?;
+    if !s.edges_of(0, il, gl, &band_l, &ep, &mut a.sil_l) || !s.edges_of(1, ir, gr, &band_r, &ep, &mut a.sil_r) {
+        times.edges_ms += ms(t1);
+        return Err(edges_failed(0));
+    }
     let (sil_l, sil_r) = (&a.sil_l, &a.sil_r);
     // A silhouette seen at too few stations (the background matches the ice there) gives no
     // plane; one camera's two silhouettes and the points still fix the cylinder.

@@ -55,6 +55,26 @@ pub struct Silhouette {
     pub stations: usize,
 }
 
+impl EdgeFit {
+    /// Becomes a copy of `o`, reusing this one's point list (no allocation once it is large
+    /// enough; a derived `clone_from` would allocate anew).
+    pub fn copy_from(&mut self, o: &EdgeFit) {
+        self.line = o.line;
+        self.points.clone_from(&o.points);
+        self.rms_px = o.rms_px;
+        self.systematic_px = o.systematic_px;
+    }
+}
+
+impl Silhouette {
+    /// Becomes a copy of `o`, reusing this one's lists.
+    pub fn copy_from(&mut self, o: &Silhouette) {
+        self.a.copy_from(&o.a);
+        self.b.copy_from(&o.b);
+        self.stations = o.stations;
+    }
+}
+
 /// Buffers of [`find_edges`], reused from one band to the next.
 #[derive(Default)]
 pub struct EdgeScratch {

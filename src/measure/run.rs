@@ -133,11 +133,12 @@ fn trace_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cf
     // see one straight conductor from nearly the same direction, so its image lines agree within
     // MAX_AXIS_DISAGREEMENT_DEG (depth varying along the line turns them by a degree at most).
     let mut n = 0;
-    for bl in &bands_l {
-        for br in bands_r.iter().filter(|br| axis_angle_deg(&bl.axis, &br.axis) <= MAX_AXIS_DISAGREEMENT_DEG) {
+    ws.scratch.new_bands();
+    for (il, bl) in bands_l.iter().enumerate() {
+        for (ir, br) in bands_r.iter().enumerate().filter(|(_, br)| axis_angle_deg(&bl.axis, &br.axis) <= MAX_AXIS_DISAGREEMENT_DEG) {
             let Some(slot) = ws.attempts.get_mut(n) else { break };
             n += 1;
-            trace(&gl, &gr, *bl, *br, rect, cfg, &mut ws.scratch, slot, &mut details.timings);
+            trace(&gl, &gr, ((il, *bl), (ir, *br)), rect, cfg, &mut ws.scratch, slot, &mut details.timings);
         }
     }
     ws.traced = n;
