@@ -131,6 +131,7 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
             o.insert("timings_ms".into(), timings.into());
             o.insert("matches".into(), serde_json::json!(matches));
             o.insert("texture_matches".into(), serde_json::json!(texture));
+            o.insert("checks".into(), serde_json::json!(details.checks));
         }
         println!("{v}");
     } else {

@@ -6,6 +6,7 @@ use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette};
 use super::locate::{Band, Gray, MAX_HYPOTHESES};
 use super::run::MeasureConfig;
 use super::texture::{correlate, outside_agreement, RectMatch, TextureParams, TextureScratch};
+use super::verify::{self, Checks, Failure, RangeAgreement, RangeParams, VerifyScratch};
 use super::workspace::Timings;
 use super::{Measurement, Reason};
 use crate::stereo::Rectifier;
@@ -20,6 +21,9 @@ pub(super) struct Attempt {
     pub sil_r: Silhouette,
     pub texture: Vec<RectMatch>,
     pub fit: Option<CylinderFit>,
+    /// What the verification of `fit` found, and the first check it failed.
+    pub checks: Checks,
+    pub failure: Option<Failure>,
     pub stations: usize,
     /// What [`trace`] left for [`fit`]: the edges and texture held up (with the band refined to
     /// the edges), or the measurement that says why not.
@@ -28,7 +32,7 @@ pub(super) struct Attempt {
 
 impl Default for Attempt {
     fn default() -> Self {
-        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, stations: 0, traced: Err(Measurement::default()) }
+        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, checks: Checks::default(), failure: None, stations: 0, traced: Err(Measurement::default()) }
     }
 }
 
@@ -49,6 +53,7 @@ pub(super) struct Scratch {
     texture: TextureScratch,
     fit: FitScratch,
     points: Vec<Point3<f64>>,
+    verify: VerifyScratch,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -106,6 +111,8 @@ impl Scratch {
 #[allow(clippy::too_many_arguments)]
 pub(super) fn trace(gl: &Gray, gr: &Gray, bands: ((usize, Band), (usize, Band)), rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) {
     a.fit = None;
+    a.failure = None;
+    a.checks = Checks::default();
     a.bands = (bands.0 .1, bands.1 .1);
     a.traced = trace_inner(gl, gr, bands, rect, cfg, s, a, times);
 }
@@ -149,6 +156,8 @@ fn trace_inner(gl: &Gray, gr: &Gray, ((il, band_l), (ir, band_r)): ((usize, Band
 /// hold up (then `a.fit` is `None`).
 pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<(), Measurement> {
     a.fit = None;
+    a.failure = None;
+    a.checks = Checks::default();
     let Traced { refined, left_pair } = a.traced.clone()?;
     let (band_l, band_r, stations) = (a.bands.0, a.bands.1, a.stations);
     let enough = |e: &EdgeFit| e.points.len() >= cfg.min_stations;
@@ -188,3 +197,39 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
         Err(_) => Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) }),
     }
 }
+
+/// Verifies a fitted hypothesis against both images (see [`verify`]): sets `a.checks` and
+/// `a.failure`. A hypothesis without a fit is left alone.
+pub(super) fn check(gl: &Gray, gr: &Gray, rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt) {
+    let (Some(fit), Ok(traced)) = (a.fit, &a.traced) else { return };
+    let min_points = cfg.min_stations;
+    let predicted_l = verify::predicted_silhouettes(&fit, rect.p1(), &Point3::origin());
+    let predicted_r = verify::predicted_silhouettes(&fit, rect.p2(), &rect.right_centre_rectified());
+    let (Some(pl), Some(pr)) = (predicted_l, predicted_r) else {
+        a.failure = Some(Failure::Inconsistent);
+        return;
+    };
+    a.checks.left = verify::silhouette_agreement(&a.sil_l, &pl, min_points);
+    a.checks.right = verify::silhouette_agreement(&a.sil_r, &pr, min_points);
+    // The range rests on the images' texture where the baseline runs along the conductor (the
+    // silhouettes then shift along themselves); across it the silhouettes fix it.
+    let (tx, ty) = traced.refined.axis.direction();
+    let across = if rect.is_vertical() { tx.abs() } else { ty.abs() };
+    a.checks.range = if across < std::f64::consts::FRAC_1_SQRT_2 {
+        let d0 = rect.focal_px() * rect.baseline_m() / fit.axis_point.z.max(1e-6);
+        let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
+        let reach = (d_max - d0).max(d0 - d_min).clamp(4.0, MAX_RANGE_SEARCH_PX);
+        verify::range_agreement(gl, gr, &traced.refined, &fit, rect.p1(), rect.p2(), rect.is_vertical(), &RangeParams { search_px: reach, max_samples: RANGE_SAMPLES, band_fraction: 0.7 }, &mut s.verify)
+    } else {
+        RangeAgreement::default()
+    };
+    a.failure = a.checks.failure(3);
+}
+
+/// Farthest disparity offset from the fitted one at which the range check looks for a second
+/// photo-consistency peak (px).
+pub const MAX_RANGE_SEARCH_PX: f64 = 48.0;
+
+/// Samples the range check compares (enough for a few hundred independent texture cells, few
+/// enough to cost a few milliseconds for the ~60 offsets tried).
+pub const RANGE_SAMPLES: usize = 8000;

@@ -11,6 +11,7 @@ mod run;
 pub mod texture;
 pub mod thickness;
 pub mod thin;
+pub mod verify;
 mod workspace;
 
 pub use run::{finish_rectified, measure_rectified, trace_rectified, MeasureConfig, MAX_AXIS_DISAGREEMENT_DEG};
@@ -87,6 +88,13 @@ pub enum Reason {
     CameraFault,
     /// The calibration is missing or invalid.
     CalibrationInvalid,
+    /// The silhouettes of the two images are not those of one cylinder (a band that pairs the
+    /// conductor with another line in one image, bands of different widths).
+    Inconsistent,
+    /// The images do not fix the range: the photo-consistency through the fitted surface has a
+    /// plateau, a second peak, or its best match elsewhere (a conductor parallel to the baseline
+    /// with streaky or smooth ice, repeated texture).
+    AmbiguousRange,
 }
 
 impl Reason {
@@ -103,6 +111,8 @@ impl Reason {
             Reason::HighSpread => 7,
             Reason::CameraFault => 8,
             Reason::CalibrationInvalid => 9,
+            Reason::Inconsistent => 10,
+            Reason::AmbiguousRange => 11,
         }
     }
 }

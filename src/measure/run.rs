@@ -1,6 +1,7 @@
 //! One measurement on a rectified pair: locate, edges, texture, cylinder, thickness, quality.
 
-use super::attempt::{fit, trace};
+use super::attempt::{check, fit, trace};
+use super::verify::Failure;
 use super::locate::{Gray, Hypotheses};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
 use super::workspace::{Details, Workspace};
@@ -158,18 +159,47 @@ pub fn finish_rectified(ws: &mut Workspace, rect: &Rectifier, extra_matches: &[[
 fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Measurement {
     let n = ws.traced;
     let mut failure: Option<Measurement> = None;
+    let (gl, gr) = match (Gray::of(&ws.grey_l), Gray::of(&ws.grey_r)) {
+        (Ok(l), Ok(r)) => (l, r),
+        _ => return Measurement::invalid(Reason::CalibrationMismatch),
+    };
     for slot in &mut ws.attempts[..n] {
         if let Err(m) = fit(rect, extra, cfg, &mut ws.scratch, slot, &mut details.timings) {
             failure.get_or_insert(m);
         }
     }
-    let fits = || ws.attempts[..n].iter().enumerate().filter_map(|(i, a)| a.fit.map(|f| (i, f)));
-    let tightest = fits().map(|(_, f)| f.point_sigma_m).fold(f64::INFINITY, f64::min);
-    let best = fits().filter(|(_, f)| f.point_sigma_m <= 2.0 * tightest).max_by(|a, b| a.1.radius_m.total_cmp(&b.1.radius_m));
-    let Some((best, fit)) = best else {
+    let t = Instant::now();
+    // Of the hypotheses whose points fit within twice the tightest scatter, the widest is tried
+    // first; it is reported only if its cylinder explains both images, else the next is tried.
+    // When none does, the first tried says which check it failed.
+    let mut first_failed: Option<usize> = None;
+    let chosen = loop {
+        let fits = || ws.attempts[..n].iter().enumerate().filter(|(_, a)| a.failure.is_none()).filter_map(|(i, a)| a.fit.map(|f| (i, f)));
+        let tightest = fits().map(|(_, f)| f.point_sigma_m).fold(f64::INFINITY, f64::min);
+        let Some((i, fit)) = fits().filter(|(_, f)| f.point_sigma_m <= 2.0 * tightest).max_by(|a, b| a.1.radius_m.total_cmp(&b.1.radius_m)) else { break None };
+        check(&gl, &gr, rect, cfg, &mut ws.scratch, &mut ws.attempts[i]);
+        if ws.attempts[i].failure.is_none() {
+            break Some((i, fit));
+        }
+        first_failed.get_or_insert(i);
+    };
+    details.timings.verify_ms = t.elapsed().as_secs_f64() * 1e3;
+    let Some((best, fit)) = chosen else {
+        if let Some(i) = first_failed {
+            let a = &mut ws.attempts[i];
+            let reason = match a.failure {
+                Some(Failure::AmbiguousRange) => Reason::AmbiguousRange,
+                _ => Reason::Inconsistent,
+            };
+            let m = Measurement { stations_used: a.stations as u32, ..Measurement::invalid(reason) };
+            details.checks = Some(a.checks);
+            details.keep(a);
+            return m;
+        }
         return failure.unwrap_or_else(|| Measurement::invalid(Reason::ConductorNotFound));
     };
     let chosen = &mut ws.attempts[best];
+    details.checks = Some(chosen.checks);
     let stations = chosen.stations;
     let distance_m = fit.axis_point.coords.norm();
     let diameter_mm = 2.0 * fit.radius_m * 1000.0;
@@ -180,7 +210,10 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
     let sys_px = 0.5 * (sys(&sil_l.a).hypot(sys(&sil_l.b)) + sys(&sil_r.a).hypot(sys(&sil_r.b)));
     details.keep(chosen);
     let sys_mm = sys_px * distance_m / rect.focal_px() * 1000.0;
-    let sigma_mm = (2.0 * fit.radius_sigma_m * 1000.0).hypot(sys_mm);
+    // A range known to δ px of disparity scales the diameter by δ / d.
+    let disparity_px = rect.focal_px() * rect.baseline_m() / fit.axis_point.z.max(1e-9);
+    let range_mm = diameter_mm * details.checks.map_or(0.0, |c| c.range_sigma_px()) / disparity_px;
+    let sigma_mm = (2.0 * fit.radius_sigma_m * 1000.0).hypot(sys_mm).hypot(range_mm);
     let t = radial_thickness_mm(diameter_mm, cfg.bare_diameter_mm);
     let mut m = Measurement {
         diameter_mm,

@@ -37,12 +37,14 @@ pub struct Timings {
     pub texture_ms: f64,
     /// Cylinder fit.
     pub fit_ms: f64,
+    /// Verification of the fitted cylinders against both images.
+    pub verify_ms: f64,
 }
 
 impl Timings {
     /// `(name, ms)` for every stage, in order.
-    pub fn stages(&self) -> [(&'static str, f64); 4] {
-        [("locate", self.locate_ms), ("edges", self.edges_ms), ("texture", self.texture_ms), ("fit", self.fit_ms)]
+    pub fn stages(&self) -> [(&'static str, f64); 5] {
+        [("locate", self.locate_ms), ("edges", self.edges_ms), ("texture", self.texture_ms), ("fit", self.fit_ms), ("verify", self.verify_ms)]
     }
 }
 
@@ -58,6 +60,8 @@ pub struct Details {
     pub texture: Vec<RectMatch>,
     /// The fitted cylinder (rectified left frame).
     pub fit: Option<CylinderFitSummary>,
+    /// What the verification found for the reported (or the rejected) cylinder.
+    pub checks: Option<super::verify::Checks>,
     /// Stage times.
     pub timings: Timings,
     /// The silhouettes' storage while `silhouettes` is `None`, kept for the next measurement.
@@ -80,6 +84,7 @@ impl Details {
         }
         self.texture.clear();
         self.fit = None;
+        self.checks = None;
         self.timings = Timings::default();
     }
 

@@ -1,0 +1,466 @@
+//! Verification of a fitted cylinder against both images, by geometry alone.
+//!
+//! A hypothesis (a band in each image, a range from texture, matches or silhouettes) becomes a
+//! number only when one cylinder explains both images. Two checks, neither of which depends on how
+//! the ice, the light or the background look:
+//!
+//! - **Silhouettes**: the cylinder's tangent planes through each camera centre predict four image
+//!   lines; the edge points found in each image must lie on them (most stations within a few
+//!   tenths of a pixel of their own scatter). A band that pairs the conductor with a background
+//!   line in one image and not in the other, or two bands of different widths, fails here.
+//! - **Range**: the left image seen through the fitted surface must match the right image best at
+//!   the fitted disparity, with one sharp peak: a plateau (ice streaks along a conductor parallel
+//!   to the baseline: the aperture problem) or a second peak (repeated texture) means the range is
+//!   not determined by the images, and the number is withheld.
+
+use super::cylinder::CylinderFit;
+use super::edges::{EdgeFit, Silhouette};
+use super::locate::{Band, Gray, Line};
+use nalgebra::{Matrix3, Matrix3x4, Point3, Vector3};
+
+/// Smallest share of an edge's stations that must lie on the predicted silhouette.
+pub const MIN_AGREEING_SHARE: f64 = 0.6;
+
+/// A station agrees with the predicted silhouette within this many times its edge's own scatter
+/// (and never less than [`MIN_STATION_TOL_PX`]).
+pub const STATION_TOL_SIGMAS: f64 = 3.0;
+
+/// Smallest station tolerance (px): sub-pixel edges on real images are rarely better.
+pub const MIN_STATION_TOL_PX: f64 = 1.0;
+
+/// A second photo-consistency peak of at least this share of the main peak makes the range
+/// ambiguous.
+pub const MAX_SECOND_PEAK_SHARE: f64 = 0.7;
+
+/// Smallest photo-consistency peak that says the texture was matched at all (block-wise
+/// normalised correlation with the shading removed; pure sensor noise gives about 0).
+pub const MIN_PEAK: f64 = 0.25;
+
+/// What the silhouette check found in one image.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct SilhouetteAgreement {
+    /// Edges with enough stations to be judged (0–2).
+    pub edges_judged: u8,
+    /// Smallest share of an edge's stations within tolerance of its predicted line.
+    pub min_share: f64,
+    /// Largest median station residual of an edge from its predicted line (px).
+    pub max_median_px: f64,
+}
+
+/// What the range check found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct RangeAgreement {
+    /// Whether the check applies (the baseline runs along the conductor, so the range rests on
+    /// the images' texture rather than on the silhouettes).
+    pub applies: bool,
+    /// Samples compared.
+    pub samples: u32,
+    /// Correlation of the two images through the fitted surface, at the fitted disparity.
+    pub peak: f64,
+    /// Offset of the best correlation from the fitted disparity (px).
+    pub peak_offset_px: f64,
+    /// Highest correlation away from the peak (beyond its half-height width).
+    pub second: f64,
+    /// Half width of the peak at half its height (px); infinite for a plateau.
+    pub half_width_px: f64,
+}
+
+/// Both checks of one fitted hypothesis.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Checks {
+    /// Left image silhouettes against the cylinder.
+    pub left: SilhouetteAgreement,
+    /// Right image silhouettes against the cylinder.
+    pub right: SilhouetteAgreement,
+    /// Photo-consistency of the range.
+    pub range: RangeAgreement,
+}
+
+/// Why a hypothesis fails verification.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Failure {
+    /// The silhouettes of the two images are not those of one cylinder.
+    Inconsistent,
+    /// The images do not fix the range (plateau, second peak, or a best match elsewhere).
+    AmbiguousRange,
+}
+
+impl Checks {
+    /// The first failed check, if any. `min_edges` is the number of the four silhouettes that must
+    /// have been judged.
+    pub fn failure(&self, min_edges: u8) -> Option<Failure> {
+        let sil_ok = |s: &SilhouetteAgreement| s.edges_judged == 0 || s.min_share >= MIN_AGREEING_SHARE;
+        if !sil_ok(&self.left) || !sil_ok(&self.right) || self.left.edges_judged + self.right.edges_judged < min_edges {
+            return Some(Failure::Inconsistent);
+        }
+        let r = &self.range;
+        let peak_here = r.peak_offset_px.abs() <= (0.5 * r.half_width_px).max(1.0);
+        if r.applies && !(r.peak >= MIN_PEAK && peak_here && r.second < MAX_SECOND_PEAK_SHARE * r.peak && r.half_width_px.is_finite()) {
+            return Some(Failure::AmbiguousRange);
+        }
+        None
+    }
+
+    /// The disparity uncertainty the range check leaves (px): where the images agree best a
+    /// little away from the fitted disparity (within the peak), the range is not known better
+    /// than that offset.
+    pub fn range_sigma_px(&self) -> f64 {
+        if self.range.applies && self.range.peak_offset_px.is_finite() { self.range.peak_offset_px.abs() } else { 0.0 }
+    }
+}
+
+/// Buffers of the range check, reused from one hypothesis to the next.
+#[derive(Default)]
+pub struct VerifyScratch {
+    samples: Vec<Sample>,
+    cells: Vec<(f64, f64, u32)>,
+    blocks: Vec<(f64, f64, f64)>,
+    profile: Vec<f64>,
+}
+
+/// The image lines of the cylinder's two tangent planes through `centre`, seen by the rectified
+/// camera `p` (whose rotation is the identity: both rectified cameras share the left's axes).
+pub fn predicted_silhouettes(fit: &CylinderFit, p: &Matrix3x4<f64>, centre: &Point3<f64>) -> Option<[Line; 2]> {
+    let u = fit.axis_dir.try_normalize(1e-12)?;
+    let v = fit.axis_point - centre;
+    let v_perp = v - u * v.dot(&u);
+    let d = v_perp.norm();
+    let r = fit.radius_m;
+    if !(d > r * 1.000_001) {
+        return None;
+    }
+    let e1 = v_perp / d;
+    let e2 = u.cross(&e1);
+    let (sa, ca) = (r / d, (1.0 - (r / d).powi(2)).sqrt());
+    let k: Matrix3<f64> = p.fixed_view::<3, 3>(0, 0).into_owned();
+    let k_inv_t = k.try_inverse()?.transpose();
+    let line = |sign: f64| -> Option<Line> {
+        let t = e1 * ca + e2 * (sign * sa);
+        let n: Vector3<f64> = u.cross(&t);
+        let l = k_inv_t * n;
+        let norm = l.x.hypot(l.y);
+        (norm > 1e-12).then(|| Line { theta: l.y.atan2(l.x), rho: -l.z / norm })
+    };
+    Some([line(-1.0)?, line(1.0)?])
+}
+
+/// How the found edges of one image agree with the two predicted lines. Each edge with at least
+/// `min_points` stations is judged against the predicted line nearest to it; both edges nearest
+/// to the same line agree with neither.
+pub fn silhouette_agreement(sil: &Silhouette, predicted: &[Line; 2], min_points: usize) -> SilhouetteAgreement {
+    let mut out = SilhouetteAgreement { edges_judged: 0, min_share: 1.0, max_median_px: 0.0 };
+    let mut used = [false; 2];
+    for e in [&sil.a, &sil.b] {
+        if e.points.len() < min_points {
+            continue;
+        }
+        out.edges_judged += 1;
+        let (cx, cy) = centroid(e);
+        let i = if predicted[0].distance(cx, cy).abs() <= predicted[1].distance(cx, cy).abs() { 0 } else { 1 };
+        if used[i] {
+            out.min_share = 0.0;
+            continue;
+        }
+        used[i] = true;
+        let tol = (STATION_TOL_SIGMAS * e.rms_px).max(MIN_STATION_TOL_PX);
+        let line = &predicted[i];
+        let agree = e.points.iter().filter(|&&(x, y)| line.distance(x, y).abs() <= tol).count();
+        out.min_share = out.min_share.min(agree as f64 / e.points.len() as f64);
+        out.max_median_px = out.max_median_px.max(median_abs_distance(line, &e.points));
+    }
+    if out.edges_judged == 0 {
+        out.min_share = 0.0;
+    }
+    out
+}
+
+fn centroid(e: &EdgeFit) -> (f64, f64) {
+    let n = e.points.len().max(1) as f64;
+    let (sx, sy) = e.points.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    (sx / n, sy / n)
+}
+
+/// Median of |distance| without sorting a copy: the points are few hundred at most, so a
+/// selection by counting is cheap and needs no buffer.
+fn median_abs_distance(line: &Line, pts: &[(f64, f64)]) -> f64 {
+    let d = |p: &(f64, f64)| line.distance(p.0, p.1).abs();
+    let half = pts.len() / 2;
+    pts.iter().map(d).find(|&m| pts.iter().filter(|p| d(p) < m).count() <= half && pts.iter().filter(|p| d(p) <= m).count() > half).unwrap_or(0.0)
+}
+
+/// The nearest intersection of the ray `t·dir` (t > 0, from the left camera centre) with the
+/// fitted cylinder.
+fn ray_hit(fit: &CylinderFit, dir: &Vector3<f64>) -> Option<Point3<f64>> {
+    let u = fit.axis_dir;
+    let w = -fit.axis_point.coords;
+    let (du, wu) = (dir.cross(&u), w.cross(&u));
+    let a = du.norm_squared();
+    let b = 2.0 * du.dot(&wu);
+    let c = wu.norm_squared() - fit.radius_m.powi(2);
+    let disc = b * b - 4.0 * a * c;
+    if a < 1e-18 || disc < 0.0 {
+        return None;
+    }
+    let t = (-b - disc.sqrt()) / (2.0 * a);
+    (t > 0.0).then(|| Point3::from(dir * t))
+}
+
+/// Settings of the range check.
+#[derive(Debug, Clone, Copy)]
+pub struct RangeParams {
+    /// Disparity offsets searched on each side of the fitted one (px).
+    pub search_px: f64,
+    /// Most samples taken in the band (their spacing along the axis follows).
+    pub max_samples: usize,
+    /// Use offsets across the band up to this fraction of its half width.
+    pub band_fraction: f64,
+}
+
+/// The photo-consistency of the two images through the fitted surface, as a function of a
+/// disparity offset from the fitted one. Each left sample in the band is carried onto the right
+/// image by the cylinder, and compared in blocks along the band a few band widths long: inside
+/// a block each across-band row has its mean removed (the shading across a cylinder is the same
+/// along it, and slow changes along it are not the ice's texture), and the normalised
+/// correlation of the block's left and right samples is averaged over the blocks. Offsets are
+/// whole pixels near the fitted disparity and every second pixel farther out.
+#[allow(clippy::too_many_arguments)]
+pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>, vertical: bool, params: &RangeParams, s: &mut VerifyScratch) -> RangeAgreement {
+    let mut out = RangeAgreement { applies: true, samples: 0, peak: 0.0, peak_offset_px: f64::NAN, second: 0.0, half_width_px: f64::INFINITY };
+    let VerifyScratch { samples, cells, blocks, profile } = s;
+    samples.clear();
+    let (f, fy, cx, cy) = (p1[(0, 0)], p1[(1, 1)], p1[(0, 2)], p1[(1, 2)]);
+    let (nx, ny) = band.axis.normal();
+    let (tx, ty) = band.axis.direction();
+    let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
+    let max_off = band.half_width_px * params.band_fraction;
+    let rows = ((2.0 * max_off).floor().max(0.0) as usize + 1).min(64);
+    let row_step = if rows > 1 { 2.0 * max_off / (rows - 1) as f64 } else { 0.0 };
+    // The part of the axis inside the image, sampled so that at most `max_samples` are taken.
+    let diag = ((gl.width.pow(2) + gl.height.pow(2)) as f64).sqrt();
+    let (mut t_lo, mut t_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut t = -diag;
+    while t < diag {
+        if gl.sample(x0 + t * tx, y0 + t * ty).is_some() {
+            t_lo = t_lo.min(t);
+            t_hi = t_hi.max(t);
+        }
+        t += 1.0;
+    }
+    if !(t_hi > t_lo) {
+        return out;
+    }
+    let step = ((t_hi - t_lo) * rows as f64 / params.max_samples.max(1) as f64).max(1.0);
+    let block_px = (4.0 * band.half_width_px).clamp(16.0, 128.0);
+    let per_block = ((block_px / step).round() as usize).max(3);
+    let mut k = 0usize;
+    let mut t = t_lo;
+    while t <= t_hi {
+        for row in 0..rows {
+            let o = -max_off + row as f64 * row_step;
+            let (x, y) = (x0 + t * tx + o * nx, y0 + t * ty + o * ny);
+            let Some(l) = gl.sample(x, y) else { continue };
+            let Some(hit) = ray_hit(fit, &Vector3::new((x - cx) / f, (y - cy) / fy, 1.0)) else { continue };
+            let q = p2 * hit.to_homogeneous();
+            if q.z > 0.0 {
+                samples.push(Sample { l, xr: q.x / q.z, yr: q.y / q.z, cell: (k / per_block) * rows + row, r: f64::NAN });
+            }
+        }
+        t += step;
+        k += 1;
+    }
+    let n_cells = (k / per_block + 1) * rows;
+    let reach = params.search_px.round().max(2.0) as i64;
+    profile.clear();
+    for off in -reach..=reach {
+        if off.abs() > 8 && off % 2 != 0 {
+            profile.push(f64::NAN);
+            continue;
+        }
+        let off = off as f64;
+        // Per cell (block × row): Σl, Σr, count; then per block: Σl'r', Σl'², Σr'².
+        cells.clear();
+        cells.resize(n_cells, (0.0, 0.0, 0));
+        let mut valid = 0usize;
+        for sm in samples.iter_mut() {
+            let (xs, ys) = if vertical { (sm.xr, sm.yr - off) } else { (sm.xr - off, sm.yr) };
+            let r = gr.sample(xs, ys).unwrap_or(f64::NAN);
+            sm.r = r;
+            if r.is_finite() {
+                let c = &mut cells[sm.cell];
+                *c = (c.0 + sm.l, c.1 + r, c.2 + 1);
+                valid += 1;
+            }
+        }
+        blocks.clear();
+        blocks.resize(n_cells / rows, (0.0, 0.0, 0.0));
+        for sm in samples.iter() {
+            let r = sm.r;
+            if !r.is_finite() {
+                continue;
+            }
+            let (sl, sr, n) = cells[sm.cell];
+            let (dl, dr) = (sm.l - sl / n as f64, r - sr / n as f64);
+            let b = &mut blocks[sm.cell / rows];
+            *b = (b.0 + dl * dr, b.1 + dl * dl, b.2 + dr * dr);
+        }
+        let (mut sum, mut count) = (0.0, 0usize);
+        for &(lr, ll, rr) in blocks.iter() {
+            if ll > 0.0 && rr > 0.0 {
+                sum += lr / (ll * rr).sqrt();
+                count += 1;
+            }
+        }
+        // Offsets that leave most samples outside the right image say nothing.
+        profile.push(if valid * 2 >= samples.len() && count > 0 { sum / count as f64 } else { f64::NAN });
+    }
+    out.samples = samples.len() as u32;
+    if std::env::var_os("ICESIGHT_DEBUG_RANGE").is_some() {
+        eprintln!("range profile d0-offsets -{reach}..{reach}: {}", profile.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" "));
+    }
+    summarise(profile, reach as usize, &mut out);
+    out
+}
+
+/// One left sample of the range check: its grey value, where the fitted surface puts it in the
+/// right image, its cell (block along the band × row across it), and the right value read at
+/// the offset being tried.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample {
+    l: f64,
+    xr: f64,
+    yr: f64,
+    cell: usize,
+    r: f64,
+}
+
+/// Peak, its offset, its half width and the highest value beyond it, from a profile whose
+/// element `centre` is offset 0.
+fn summarise(profile: &[f64], centre: usize, out: &mut RangeAgreement) {
+    (out.peak, out.peak_offset_px, out.second, out.half_width_px) = (0.0, f64::NAN, 0.0, f64::INFINITY);
+    let Some((ip, &peak)) = profile.iter().enumerate().filter(|(_, v)| v.is_finite()).max_by(|a, b| a.1.total_cmp(b.1)) else { return };
+    out.peak = peak;
+    let sub = if ip > 0 && ip + 1 < profile.len() && profile[ip - 1].is_finite() && profile[ip + 1].is_finite() {
+        let (a, b, c) = (profile[ip - 1], peak, profile[ip + 1]);
+        let den = a - 2.0 * b + c;
+        if den.abs() > 1e-12 { (0.5 * (a - c) / den).clamp(-0.5, 0.5) } else { 0.0 }
+    } else {
+        0.0
+    };
+    out.peak_offset_px = ip as f64 + sub - centre as f64;
+    if peak <= 0.0 {
+        return;
+    }
+    let half = 0.5 * peak;
+    let below = |i: usize| profile[i].is_finite() && profile[i] < half;
+    let lo = (0..ip).rev().find(|&i| below(i));
+    let hi = (ip + 1..profile.len()).find(|&i| below(i));
+    let (Some(lo), Some(hi)) = (lo, hi) else { return };
+    out.half_width_px = 0.5 * (hi - lo) as f64;
+    out.second = profile.iter().enumerate().filter(|(i, v)| (*i < lo || *i > hi) && v.is_finite()).map(|(_, &v)| v).fold(0.0, f64::max);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn rig() -> (Matrix3x4<f64>, Matrix3x4<f64>, Point3<f64>) {
+        let (f, cx, cy, b) = (1000.0, 320.0, 240.0, 0.1);
+        let p1 = Matrix3x4::new(f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0);
+        let p2 = Matrix3x4::new(f, 0.0, cx, -f * b, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0);
+        (p1, p2, Point3::new(b, 0.0, 0.0))
+    }
+
+    fn cylinder(z: f64, r: f64) -> CylinderFit {
+        CylinderFit { axis_point: Point3::new(0.0, 0.0, z), axis_dir: Vector3::x(), radius_m: r, radius_sigma_m: 0.0, distance_sigma_m: 0.0, points_used: 0, point_sigma_m: 0.0 }
+    }
+
+    #[test]
+    fn predicted_silhouettes_of_a_horizontal_cylinder_lie_at_f_r_over_z() {
+        let (p1, p2, c2) = rig();
+        let fit = cylinder(2.0, 0.05);
+        let [a, b] = predicted_silhouettes(&fit, &p1, &Point3::origin()).expect("lines");
+        // Horizontal lines at y = cy ± f·tan(asin(r/z)).
+        let half = 1000.0 * (0.05f64 / 2.0).asin().tan();
+        let ys = [a, b].map(|l| {
+            let (nx, ny) = l.normal();
+            assert!(nx.abs() < 1e-9, "horizontal line");
+            l.rho / ny
+        });
+        let (lo, hi) = (ys[0].min(ys[1]), ys[0].max(ys[1]));
+        assert!((lo - (240.0 - half)).abs() < 1e-6 && (hi - (240.0 + half)).abs() < 1e-6, "{lo} {hi} vs ±{half}");
+        // The right camera sees the same lines (baseline along the axis).
+        let [ra, rb] = predicted_silhouettes(&fit, &p2, &c2).expect("lines");
+        for (l, r) in [(a, ra), (b, rb)] {
+            assert!((l.distance(100.0, l.rho / l.normal().1) - r.distance(100.0, l.rho / l.normal().1)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn ray_hits_the_near_side() {
+        let fit = cylinder(2.0, 0.05);
+        let hit = ray_hit(&fit, &Vector3::new(0.0, 0.0, 1.0)).expect("hit");
+        assert!((hit.z - 1.95).abs() < 1e-12);
+        assert!(ray_hit(&fit, &Vector3::new(0.0, 0.2, 1.0)).is_none());
+    }
+
+    fn edge(line: &Line, offset: f64, n: usize) -> EdgeFit {
+        let (nx, ny) = line.normal();
+        let points = (0..n).map(|i| {
+            let x = 10.0 + 6.0 * i as f64;
+            // On the line shifted by `offset` along its normal.
+            let y = (line.rho + offset - nx * x) / ny;
+            (x, y)
+        });
+        EdgeFit { line: *line, points: points.collect(), rms_px: 0.1, systematic_px: 0.0 }
+    }
+
+    #[test]
+    fn silhouettes_that_are_not_the_cylinders_fail() {
+        let (p1, _, _) = rig();
+        let fit = cylinder(2.0, 0.05);
+        let pred = predicted_silhouettes(&fit, &p1, &Point3::origin()).expect("lines");
+        let good = Silhouette { a: edge(&pred[0], 0.2, 40), b: edge(&pred[1], -0.3, 40), stations: 40 };
+        let g = silhouette_agreement(&good, &pred, 20);
+        assert_eq!(g.edges_judged, 2);
+        assert!(g.min_share == 1.0 && g.max_median_px < 0.31, "{g:?}");
+        // One edge 6 px off (a band wider in this image than the cylinder allows).
+        let bad = Silhouette { a: edge(&pred[0], 0.2, 40), b: edge(&pred[1], 6.0, 40), stations: 40 };
+        let checks = Checks { left: g, right: silhouette_agreement(&bad, &pred, 20), range: RangeAgreement::default() };
+        assert_eq!(checks.failure(3), Some(Failure::Inconsistent));
+        // Both edges on one line.
+        let same = Silhouette { a: edge(&pred[0], 0.0, 40), b: edge(&pred[0], 0.5, 40), stations: 40 };
+        assert_eq!(silhouette_agreement(&same, &pred, 20).min_share, 0.0);
+        assert_eq!(Checks { left: g, right: g, range: RangeAgreement::default() }.failure(3), None);
+    }
+
+    #[test]
+    fn a_plateau_or_a_second_peak_is_ambiguous() {
+        let mut r = RangeAgreement::default();
+        // A sharp single peak at 0.
+        let sharp: Vec<f64> = (-10..=10).map(|i: i32| (0.9 * (-(i as f64).powi(2) / 4.0).exp()).max(0.02)).collect();
+        summarise(&sharp, 10, &mut r);
+        r.applies = true;
+        assert!(r.peak_offset_px.abs() < 0.01 && r.half_width_px < 3.0 && r.second < 0.1, "{r:?}");
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: r }.failure(4), None);
+        // A plateau: never falls to half.
+        let flat: Vec<f64> = (-10..=10).map(|i: i32| 0.8 - 0.01 * (i as f64).abs()).collect();
+        let mut p = RangeAgreement { applies: true, ..Default::default() };
+        summarise(&flat, 10, &mut p);
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: p }.failure(4), Some(Failure::AmbiguousRange));
+        // Two peaks of similar height.
+        let two: Vec<f64> = (-10..=10).map(|i: i32| 0.9 * (-(i as f64).powi(2) / 2.0).exp() + 0.8 * (-((i - 7) as f64).powi(2) / 2.0).exp()).collect();
+        let mut q = RangeAgreement { applies: true, ..Default::default() };
+        summarise(&two, 10, &mut q);
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: q }.failure(4), Some(Failure::AmbiguousRange), "{q:?}");
+        // The best agreement 5 px away from the fitted disparity.
+        let off: Vec<f64> = (-10..=10).map(|i: i32| 0.9 * (-((i - 5) as f64).powi(2) / 2.0).exp()).collect();
+        let mut o = RangeAgreement { applies: true, ..Default::default() };
+        summarise(&off, 10, &mut o);
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: o }.failure(4), Some(Failure::AmbiguousRange));
+    }
+
+    fn ok_sil() -> SilhouetteAgreement {
+        SilhouetteAgreement { edges_judged: 2, min_share: 1.0, max_median_px: 0.1 }
+    }
+}
