@@ -239,3 +239,40 @@ fn a_lit_rim_in_fog_is_the_silhouette_not_the_shading_inside_it() {
         }
     }
 }
+
+/// Issue 14: a 40 mm conductor at 8 m before a textured wall. The left band paired the conductor
+/// with a background line far below it while the right band was the conductor alone, and the
+/// answer was 519 mm `degraded` (σ 2.5 mm). No cylinder explains both images' silhouettes, so the
+/// verification must withhold the number, or give the conductor's.
+#[test]
+fn a_band_that_one_camera_alone_sees_wider_gives_no_number() {
+    let mut cfg = SceneConfig::preset(Preset::Field, 43);
+    cfg.diameter_m = 0.040;
+    cfg.distance_m = 8.0;
+    let (m, d, scene, _) = run(&cfg);
+    let truth_mm = scene.truth.diameter_m * 1000.0;
+    eprintln!("field 43: {:.2} ± {:.2} mm {:?} {:?} (truth {truth_mm:.1}), checks {:?}", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason, d.checks);
+    match m.quality {
+        Quality::Invalid => assert!(matches!(m.reason, Reason::Inconsistent | Reason::AmbiguousRange | Reason::EdgesNotFound | Reason::ConductorNotFound), "{:?}", m.reason),
+        _ => assert!((m.diameter_mm - truth_mm).abs() <= 3.0f64.max(3.0 * m.diameter_sigma_mm), "{:.2} ± {:.2} mm against {truth_mm:.1}", m.diameter_mm, m.diameter_sigma_mm),
+    }
+    let checks = d.checks.expect("a fitted hypothesis was verified");
+    assert!(checks.left.edges_judged + checks.right.edges_judged >= 3, "{checks:?}");
+}
+
+/// The board's aim: with the conductor expected along the image's x axis (default ± 40°), a line
+/// at 90° is never a candidate; with the aim turned to 90° the horizontal conductor is not seen.
+#[test]
+fn a_line_outside_the_boards_aim_is_not_the_conductor() {
+    let cfg = lab(1, |_| {});
+    let scene = synth::render(&cfg).expect("render");
+    let rect = Rectifier::new(&scene.calib, cfg.width, cfg.height).expect("rectifier");
+    let (mut l, mut r) = (Mat::default(), Mat::default());
+    rect.remap_pair(&scene.left, &scene.right, &mut l, &mut r).expect("remap");
+    let mut d = Details::default();
+    let aimed = MeasureConfig { axis_angle_deg: 90.0, axis_tolerance_deg: 30.0, ..MeasureConfig::default() };
+    let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &aimed, &mut d);
+    assert_eq!((m.quality, m.reason), (Quality::Invalid, Reason::ConductorNotFound));
+    let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut d);
+    assert_eq!(m.quality, Quality::Ok, "{m:?}");
+}

@@ -321,6 +321,34 @@ pub struct MeasureConfig {
     pub ice_density_kg_m3: f64,
     /// Orientation of the stereo baseline; checked against the calibration.
     pub baseline: Baseline,
+    /// Nearest distance (m) at which this installation can see its conductor: a measured range
+    /// outside `min_distance_m..=max_distance_m` is invalid (`disparity_out_of_range`), and the
+    /// range searches look only inside it.
+    #[serde(default = "default_min_distance_m")]
+    pub min_distance_m: f64,
+    /// Farthest distance (m) of the conductor.
+    #[serde(default = "default_max_distance_m")]
+    pub max_distance_m: f64,
+    /// Direction of the conductor in the (rectified left) image as the camera is aimed (degrees
+    /// from the image's x axis, e.g. 90 for a rig mounted rotated by 90°).
+    #[serde(default)]
+    pub axis_angle_deg: f64,
+    /// A line more than this far from `axis_angle_deg` is not the conductor (a tower member, a
+    /// spacer, a branch) and is never measured (degrees).
+    #[serde(default = "default_axis_tolerance_deg")]
+    pub axis_tolerance_deg: f64,
+}
+
+fn default_min_distance_m() -> f64 {
+    crate::measure::MeasureConfig::default().min_distance_m
+}
+
+fn default_max_distance_m() -> f64 {
+    crate::measure::MeasureConfig::default().max_distance_m
+}
+
+fn default_axis_tolerance_deg() -> f64 {
+    crate::measure::MeasureConfig::default().axis_tolerance_deg
 }
 
 /// Where the text of a board file comes from: the file system, or the built-in files.
@@ -458,6 +486,12 @@ impl Board {
         // Pure ice is 917 kg/m³; light rime goes down to about 100 (ISO 12494).
         if !(m.ice_density_kg_m3.is_finite() && m.ice_density_kg_m3 >= 50.0 && m.ice_density_kg_m3 <= 920.0) {
             return Err(self.invalid("measure.ice_density_kg_m3", format!("{} kg/m³ is outside 50..=920", m.ice_density_kg_m3)));
+        }
+        if !(m.min_distance_m.is_finite() && m.max_distance_m.is_finite() && m.min_distance_m >= 0.1 && m.max_distance_m > m.min_distance_m && m.max_distance_m <= 500.0) {
+            return Err(self.invalid("measure.min_distance_m", format!("distance range {}..{} m must satisfy 0.1 <= min < max <= 500", m.min_distance_m, m.max_distance_m)));
+        }
+        if !(m.axis_angle_deg.is_finite() && m.axis_angle_deg.abs() <= 180.0 && m.axis_tolerance_deg.is_finite() && (1.0..=90.0).contains(&m.axis_tolerance_deg)) {
+            return Err(self.invalid("measure.axis_tolerance_deg", format!("axis {}° ± {}°: the angle must be within ±180° and the tolerance within 1..=90°", m.axis_angle_deg, m.axis_tolerance_deg)));
         }
         let needed_mb = self.image_buffer_bytes().div_ceil(1_000_000);
         if needed_mb > u64::from(b.memory_budget_mb) {

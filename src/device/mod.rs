@@ -150,7 +150,16 @@ impl DeviceConfig {
         modbus.validate().map_err(|e| DeviceError::Section { section: "modbus", message: e.to_string() })?;
         let pipeline: crate::pipeline::PipelineConfig = section("pipeline", &board.pipeline)?;
         pipeline.validate().map_err(|e| DeviceError::Section { section: "pipeline", message: e.to_string() })?;
-        let measure = MeasureConfig { bare_diameter_mm: board.measure.bare_diameter_mm, ice_density_kg_m3: board.measure.ice_density_kg_m3, ..MeasureConfig::default() };
+        let bm = &board.measure;
+        let measure = MeasureConfig {
+            bare_diameter_mm: bm.bare_diameter_mm,
+            ice_density_kg_m3: bm.ice_density_kg_m3,
+            min_distance_m: bm.min_distance_m,
+            max_distance_m: bm.max_distance_m,
+            axis_angle_deg: bm.axis_angle_deg,
+            axis_tolerance_deg: bm.axis_tolerance_deg,
+            ..MeasureConfig::default()
+        };
         Ok(DeviceConfig {
             name: board.board.name.clone(),
             interval_s: board.measure.interval_s,

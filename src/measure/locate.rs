@@ -121,6 +121,9 @@ pub struct Locator {
     pairs: Vec<Band>,
     order: Vec<usize>,
     support: Support,
+    /// Where the camera is aimed: (normal angle θ of the expected axis, tolerance), both in
+    /// radians; lines outside it are never candidates. `None`: any direction.
+    pub aim: Option<(f64, f64)>,
 }
 
 impl Locator {
@@ -141,6 +144,12 @@ impl Locator {
         let min_votes = (self.small.cols().max(self.small.rows()) as f64 * 0.25) as i32;
         self.cand.clear();
         for (rho, theta) in self.hough.lines(&self.edges, std::f64::consts::PI / 720.0, min_votes.max(10), MAX_CANDIDATE_LINES)? {
+            if let Some((aim, tol)) = self.aim {
+                let d = (theta - aim).rem_euclid(std::f64::consts::PI);
+                if d.min(std::f64::consts::PI - d) > tol {
+                    continue;
+                }
+            }
             // Cannot fail: at most MAX_CANDIDATE_LINES.
             let _ = self.cand.push(Line { rho: rho / scale, theta });
         }

@@ -2,7 +2,7 @@
 
 use super::attempt::{check, fit, trace};
 use super::verify::Failure;
-use super::locate::{Gray, Hypotheses};
+use super::locate::{Band, Gray, Hypotheses, Line};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
 use super::workspace::{Details, Workspace};
 use super::{MeasureError, Measurement, Quality, Reason};
@@ -36,6 +36,14 @@ pub struct MeasureConfig {
     pub locate_width_px: i32,
     /// Mean grey level below which the image is "too dark".
     pub min_mean_grey: f64,
+    /// Direction of the conductor in the rectified left image as the camera is aimed (degrees
+    /// from the x axis).
+    pub axis_angle_deg: f64,
+    /// Located lines farther than this from `axis_angle_deg` are not the conductor (degrees).
+    pub axis_tolerance_deg: f64,
+    /// A degraded answer whose 1σ diameter uncertainty exceeds this (mm), or a quarter of the
+    /// diameter, says nothing an operator can use: it is invalid (`high_spread`) instead.
+    pub max_sigma_degraded_mm: f64,
 }
 
 impl Default for MeasureConfig {
@@ -51,6 +59,9 @@ impl Default for MeasureConfig {
             max_sigma_ok_mm: 1.0,
             locate_width_px: 640,
             min_mean_grey: 12.0,
+            axis_angle_deg: 0.0,
+            axis_tolerance_deg: 40.0,
+            max_sigma_degraded_mm: 10.0,
         }
     }
 }
@@ -122,6 +133,7 @@ fn trace_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cf
         return Ok(Some(Measurement::invalid(Reason::TooDark)));
     }
     let (mut bands_l, mut bands_r) = (Hypotheses::new(), Hypotheses::new());
+    ws.locator.aim = Some(((cfg.axis_angle_deg + 90.0).to_radians(), cfg.axis_tolerance_deg.to_radians()));
     ws.locator.locate(&ws.grey_l, cfg.locate_width_px, &mut bands_l)?;
     ws.locator.locate(&ws.grey_r, cfg.locate_width_px, &mut bands_r)?;
     details.timings.locate_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -135,7 +147,9 @@ fn trace_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cf
     // MAX_AXIS_DISAGREEMENT_DEG (depth varying along the line turns them by a degree at most).
     let mut n = 0;
     ws.scratch.new_bands();
-    for (il, bl) in bands_l.iter().enumerate() {
+    let expected = Line { theta: (cfg.axis_angle_deg + 90.0).to_radians(), rho: 0.0 };
+    let aimed = |b: &Band| axis_angle_deg(&b.axis, &expected) <= cfg.axis_tolerance_deg;
+    for (il, bl) in bands_l.iter().enumerate().filter(|(_, b)| aimed(b)) {
         for (ir, br) in bands_r.iter().enumerate().filter(|(_, br)| axis_angle_deg(&bl.axis, &br.axis) <= MAX_AXIS_DISAGREEMENT_DEG) {
             let Some(slot) = ws.attempts.get_mut(n) else { break };
             n += 1;
@@ -230,7 +244,10 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
     if !(cfg.min_distance_m..=cfg.max_distance_m).contains(&distance_m) {
         return Measurement { matches_used: m.matches_used, stations_used: m.stations_used, ..Measurement::invalid(Reason::DisparityOutOfRange) };
     }
-    if sigma_mm > cfg.max_sigma_ok_mm || !sigma_mm.is_finite() {
+    if !sigma_mm.is_finite() || sigma_mm > cfg.max_sigma_degraded_mm || sigma_mm > 0.25 * diameter_mm {
+        return Measurement { matches_used: m.matches_used, stations_used: m.stations_used, ..Measurement::invalid(Reason::HighSpread) };
+    }
+    if sigma_mm > cfg.max_sigma_ok_mm {
         m.quality = Quality::Degraded;
         m.reason = Reason::HighSpread;
     } else if stations < 2 * cfg.min_stations {

@@ -314,9 +314,7 @@ pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1:
         profile.push(if valid * 2 >= samples.len() && count > 0 { sum / count as f64 } else { f64::NAN });
     }
     out.samples = samples.len() as u32;
-    if std::env::var_os("ICESIGHT_DEBUG_RANGE").is_some() {
-        eprintln!("range profile d0-offsets -{reach}..{reach}: {}", profile.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" "));
-    }
+    tracing::trace!(reach, ?profile, "range check: photo-consistency by disparity offset");
     summarise(profile, reach as usize, &mut out);
     out
 }
@@ -458,6 +456,76 @@ mod tests {
         let mut o = RangeAgreement { applies: true, ..Default::default() };
         summarise(&off, 10, &mut o);
         assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: o }.failure(4), Some(Failure::AmbiguousRange));
+    }
+
+    /// Renders what the rectified pair of [`rig`] sees of the cylinder, textured by `tex(x along
+    /// the axis (m), angle around it (rad))`, before a background of independent noise.
+    fn small_rig() -> (Matrix3x4<f64>, Matrix3x4<f64>, Point3<f64>) {
+        let (f, cx, cy, b) = (500.0, 100.0, 50.0, 0.1);
+        let p1 = Matrix3x4::new(f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0);
+        let p2 = Matrix3x4::new(f, 0.0, cx, -f * b, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0);
+        (p1, p2, Point3::new(b, 0.0, 0.0))
+    }
+
+    fn render(fit: &CylinderFit, tex: &dyn Fn(f64, f64) -> f64) -> (Vec<u8>, Vec<u8>) {
+        let (w, h) = (200usize, 100usize);
+        let (p1, _, c2) = small_rig();
+        let (f, cx, cy) = (p1[(0, 0)], p1[(0, 2)], p1[(1, 2)]);
+        let mut rng = crate::synth::Rng::new(7);
+        let mut img = |centre: Point3<f64>| {
+            let mut out = vec![0u8; w * h];
+            for (i, px) in out.iter_mut().enumerate() {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let dir = Vector3::new((x - cx) / f, (y - cy) / f, 1.0);
+                // The same cylinder seen from `centre`: shift it into that camera's frame.
+                let shifted = CylinderFit { axis_point: fit.axis_point - centre.coords, ..*fit };
+                *px = match ray_hit(&shifted, &dir) {
+                    Some(hit) => {
+                        let q = hit + centre.coords - fit.axis_point;
+                        (128.0 + 60.0 * tex(q.x, q.z.atan2(q.y))).clamp(0.0, 255.0) as u8
+                    }
+                    None => rng.range(20.0, 230.0) as u8,
+                };
+            }
+            out
+        };
+        (img(Point3::origin()), img(c2))
+    }
+
+    fn check_range(fit_true: &CylinderFit, fit_used: &CylinderFit, tex: &dyn Fn(f64, f64) -> f64) -> RangeAgreement {
+        let (p1, p2, _) = small_rig();
+        let (l, r) = render(fit_true, tex);
+        let (gl, gr) = (Gray { data: &l, width: 200, height: 100 }, Gray { data: &r, width: 200, height: 100 });
+        let band = Band::from_edges(Line { theta: std::f64::consts::FRAC_PI_2, rho: 40.0 }, Line { theta: std::f64::consts::FRAC_PI_2, rho: 60.0 });
+        range_agreement(&gl, &gr, &band, fit_used, &p1, &p2, false, &RangeParams { search_px: 20.0, max_samples: 8000, band_fraction: 0.7 }, &mut VerifyScratch::default())
+    }
+
+    /// Ice texture that varies both along and around the conductor (a hash of a coarse grid).
+    fn speckle(x: f64, a: f64) -> f64 {
+        let (i, j) = ((x * 400.0).floor() as i64, (a * 12.0).floor() as i64);
+        let v = (i.wrapping_mul(73_856_093) ^ j.wrapping_mul(19_349_663)).rem_euclid(1000) as f64 / 500.0 - 1.0;
+        v + 0.5 * a.cos()
+    }
+
+    #[test]
+    fn the_images_fix_the_range_of_textured_ice_and_not_of_streaks() {
+        let truth = CylinderFit { axis_point: Point3::new(0.0, 0.0, 1.0), axis_dir: Vector3::x(), radius_m: 0.02, radius_sigma_m: 0.0, distance_sigma_m: 0.0, points_used: 0, point_sigma_m: 0.0 };
+        let checks = |r: RangeAgreement| Checks { left: ok_sil(), right: ok_sil(), range: r };
+        // Textured ice, the true range: one sharp peak at the fitted disparity.
+        let good = check_range(&truth, &truth, &speckle);
+        assert!(good.peak > 0.5 && good.peak_offset_px.abs() < 0.5, "{good:?}");
+        assert_eq!(checks(good).failure(4), None, "{good:?}");
+        // The same images, a range 10 % too near (disparity 5 px too large): the best match is
+        // not at the fitted disparity.
+        let near = CylinderFit { axis_point: Point3::new(0.0, 0.0, 0.9), radius_m: 0.018, ..truth };
+        let wrong = check_range(&truth, &near, &speckle);
+        assert_eq!(checks(wrong).failure(4), Some(Failure::AmbiguousRange), "{wrong:?}");
+        // Streaks along the axis (texture constant along it): every disparity matches as well.
+        let streaks = check_range(&truth, &truth, &|_, a| (a * 12.0).sin());
+        assert_eq!(checks(streaks).failure(4), Some(Failure::AmbiguousRange), "{streaks:?}");
+        // Texture repeating along the conductor with a period of 10 px at the range: a second peak.
+        let repeat = check_range(&truth, &truth, &|x, a| (x * 2.0 * std::f64::consts::PI * 50.0).sin() * (1.0 + 0.1 * a));
+        assert_eq!(checks(repeat).failure(4), Some(Failure::AmbiguousRange), "{repeat:?}");
     }
 
     fn ok_sil() -> SilhouetteAgreement {
