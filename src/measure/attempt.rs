@@ -232,4 +232,4 @@ pub const MAX_RANGE_SEARCH_PX: f64 = 48.0;
 
 /// Samples the range check compares (enough for a few hundred independent texture cells, few
 /// enough to cost a few milliseconds for the ~60 offsets tried).
-pub const RANGE_SAMPLES: usize = 8000;
+pub const RANGE_SAMPLES: usize = 5000;
