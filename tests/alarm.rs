@@ -78,6 +78,8 @@ fn fault_and_alarm_reach_the_registers() {
     let mut m = AlarmMachine::new(AlarmConfig::default(), 0.0);
     let iced = Measurement {
         radial_thickness_mm: 12.0,
+        radial_thickness_sigma_mm: 0.2, // under the board's max_sigma_mm gate
+        distance_m: 6.0,
         quality: icesight::measure::Quality::Ok,
         reason: Reason::None,
         ..Measurement::invalid(Reason::None)

@@ -144,7 +144,7 @@ async fn exceptions_follow_the_specification() {
         (&[4, 0, 0, 0, 126], &[0x84, 3]),              // quantity 126
         (&[4, 0, 0, 0, 0], &[0x84, 3]),                // quantity 0
         (&[1, 0, 0, 0x07, 0xD1], &[0x81, 3]),          // 2001 coils
-        (&[4, 0, 46, 0, 1], &[0x84, 2]),               // past the input map
+        (&[4, 0, 52, 0, 1], &[0x84, 2]),               // past the input map
         (&[4, 0xFF, 0xFF, 0, 2], &[0x84, 2]),          // address overflow
         (&[3, 0, 8, 0, 2], &[0x83, 2]),                // past the holding map
         (&[2, 0, 0, 0, 11], &[0x82, 2]),               // past the discrete inputs

@@ -61,6 +61,10 @@ fn alarm_status() -> impl Strategy<Value = AlarmStatus> {
             calibration_ok,
             rate_mm_per_h,
             time_to_alarm_h,
+            filtered_mm: rate_mm_per_h,
+            filtered_sigma_mm: time_to_alarm_h.map(f64::abs),
+            filtered_count: 7,
+            verdict: icesight::alarm::Verdict::Used,
         },
     )
 }
@@ -237,6 +241,19 @@ proptest! {
                 (w, g) => prop_assert_eq!(w.is_some(), g.is_some(), "{}: {} shown as {:?}", p.name, v, g),
             }
         }
+        // What the alarm decides on (issue 15) is shown whatever the last answer's quality.
+        for (p, v) in [
+            (map::FILTERED_THICKNESS_MM, alarm.filtered_mm), (map::FILTERED_THICKNESS_MM_F32, alarm.filtered_mm),
+            (map::FILTERED_THICKNESS_SIGMA_MM, alarm.filtered_sigma_mm),
+        ] {
+            let want = expected(&p, v.unwrap_or(f64::NAN));
+            let got = p.decode(&all);
+            match (want, got) {
+                (Some(w), Some(g)) => prop_assert!(w == g || (w - g).abs() <= 1e-9 * w.abs().max(1.0), "{}: {:?} shown as {}", p.name, v, g),
+                (w, g) => prop_assert_eq!(w.is_some(), g.is_some(), "{}: {:?} shown as {:?}", p.name, v, g),
+            }
+        }
+        prop_assert_eq!(map::ANSWER_USE.decode(&all), Some(f64::from(alarm.verdict.code())));
         prop_assert_eq!(map::MEASUREMENT_COUNT.decode(&all), (count != u32::MAX).then_some(f64::from(count)));
         prop_assert_eq!(map::QUALITY.decode(&all), Some(f64::from(m.quality.code())));
     }

@@ -1,7 +1,7 @@
 //! The alarm state machine: hysteresis, debounce, latch, faults; pure and driven by `now_s`.
 
 use super::rate::time_to_threshold_h;
-use super::{AlarmConfig, AlarmLevel, AlarmStatus, FaultCause, IceLevel, RateWindow, Thresholds};
+use super::{AlarmConfig, AlarmLevel, AlarmStatus, FaultCause, IceFilter, IceLevel, RateWindow, Thresholds, Verdict};
 use crate::measure::{Measurement, Quality, Reason};
 
 /// A run of consecutive valid measurements pointing away from the current level.
@@ -29,6 +29,8 @@ pub struct AlarmMachine {
     last_valid_s: Option<f64>,
     rate: RateWindow,
     last_alarm_mm: f64,
+    filter: IceFilter,
+    verdict: Verdict,
 }
 
 /// The level a valid thickness asks for, given the current level (hysteresis: a level is kept
@@ -47,6 +49,8 @@ impl AlarmMachine {
     /// A machine at `Normal`, camera and calibration presumed good, started at `now_s`.
     pub fn new(cfg: AlarmConfig, now_s: f64) -> Self {
         AlarmMachine {
+            filter: IceFilter::new(cfg.filter_params()),
+            verdict: Verdict::NoNumber,
             cfg,
             level: IceLevel::Normal,
             pending: None,
@@ -65,29 +69,39 @@ impl AlarmMachine {
         &self.cfg
     }
 
-    /// Feed one measurement: its quality decides whether the thickness counts, its reason
-    /// updates camera and calibration health.
+    /// Feed one measurement: the gate and the filter decide whether it counts (see
+    /// [`super::filter`]); the level follows the filtered thickness; the reason updates camera
+    /// and calibration health.
     pub fn observe(&mut self, m: &Measurement, th: &Thresholds, now_s: f64) -> AlarmStatus {
         self.camera_ok = m.reason != Reason::CameraFault;
         self.calibration_ok = !matches!(m.reason, Reason::CalibrationInvalid | Reason::CalibrationMismatch);
-        let usable = match m.quality {
-            Quality::Ok => true,
-            Quality::Degraded => self.cfg.accept_degraded,
-            Quality::Invalid => false,
-        };
-        if usable && m.radial_thickness_mm.is_finite() {
-            self.observe_thickness(m.radial_thickness_mm, th, now_s);
+        self.verdict = self.filter.observe(m, now_s);
+        if self.verdict == Verdict::Restarted {
+            // Shedding or a new distance: the window's samples describe the ice that is gone.
+            self.rate = RateWindow::new();
+        }
+        if let (true, Some(f)) = (self.verdict.used(), self.filter.thickness_mm()) {
+            debug_assert!(m.quality != Quality::Invalid);
+            self.rate.push(now_s, m.radial_thickness_mm, self.cfg.rate_window_s);
+            self.step_level(f, th, now_s);
         }
         self.status_with(th.alarm_mm, now_s)
     }
 
-    /// Feed one valid thickness (mm) directly.
+    /// Feed one valid thickness (mm) directly, bypassing gate and filter (a value already
+    /// filtered, or a test's hand-fed number).
     pub fn observe_thickness(&mut self, t_mm: f64, th: &Thresholds, now_s: f64) -> AlarmStatus {
         if !t_mm.is_finite() {
             return self.status_with(th.alarm_mm, now_s);
         }
-        self.last_valid_s = Some(now_s);
         self.rate.push(now_s, t_mm, self.cfg.rate_window_s);
+        self.step_level(t_mm, th, now_s);
+        self.status_with(th.alarm_mm, now_s)
+    }
+
+    /// Hysteresis and debounce on one thickness that counts.
+    fn step_level(&mut self, t_mm: f64, th: &Thresholds, now_s: f64) {
+        self.last_valid_s = Some(now_s);
         let cand = candidate(self.level, t_mm, th);
         if cand == self.level {
             self.pending = None;
@@ -112,7 +126,6 @@ impl AlarmMachine {
                 self.pending = Some(p);
             }
         }
-        self.status_with(th.alarm_mm, now_s)
     }
 
     /// Set camera and calibration health from outside a measurement (e.g. the capture thread
@@ -163,7 +176,9 @@ impl AlarmMachine {
             (None, IceLevel::Normal) => AlarmLevel::Normal,
         };
         let rate = self.rate.rate_mm_per_h(usize::from(self.cfg.rate_min_samples), self.cfg.rate_min_span_s);
-        let time_to_alarm_h = match (rate, self.rate.latest_mm()) {
+        // The forecast starts from the filtered thickness when there is one (the raw latest is noisier).
+        let latest = if self.rate.is_empty() { None } else { self.filter.thickness_mm().or(self.rate.latest_mm()) };
+        let time_to_alarm_h = match (rate, latest) {
             (Some(r), Some(latest)) if alarm_mm.is_finite() => time_to_threshold_h(latest, alarm_mm, r),
             _ => None,
         };
@@ -176,7 +191,16 @@ impl AlarmMachine {
             calibration_ok: self.calibration_ok,
             rate_mm_per_h: rate,
             time_to_alarm_h,
+            filtered_mm: self.filter.thickness_mm(),
+            filtered_sigma_mm: self.filter.sigma_mm(),
+            filtered_count: self.filter.used(),
+            verdict: self.verdict,
         }
+    }
+
+    /// The gate and filter.
+    pub fn filter(&self) -> &IceFilter {
+        &self.filter
     }
 }
 
@@ -249,6 +273,49 @@ mod tests {
         let s = m.observe(&Measurement::invalid(Reason::TooDark), &th(), 605.0);
         assert_eq!(s.fault, None);
         assert_eq!(m.tick(605.0 + 600.0).fault, Some(FaultCause::Stale));
+    }
+
+    fn answer(t_mm: f64, sigma_mm: f64, quality: Quality) -> Measurement {
+        Measurement { radial_thickness_mm: t_mm, radial_thickness_sigma_mm: sigma_mm, distance_m: 6.0, quality, reason: Reason::None, ..Measurement::invalid(Reason::None) }
+    }
+
+    #[test]
+    fn a_large_sigma_degraded_answer_never_moves_the_level() {
+        let cfg = AlarmConfig { latch_alarm: false, ..AlarmConfig::default() };
+        let mut m = AlarmMachine::new(cfg, 0.0);
+        for i in 0..3 {
+            m.observe(&answer(1.0, 0.3, Quality::Ok), &th(), 300.0 * f64::from(i));
+        }
+        for i in 3..20 {
+            let s = m.observe(&answer(141.0, 71.5, Quality::Degraded), &th(), 300.0 * f64::from(i));
+            assert_eq!((s.ice_level, s.verdict), (IceLevel::Normal, Verdict::Gated));
+            assert!((s.filtered_mm.unwrap_or(99.0) - 1.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn shedding_clears_the_alarm_through_the_debounce() {
+        let cfg = AlarmConfig { latch_alarm: false, ..AlarmConfig::default() };
+        let mut m = AlarmMachine::new(cfg, 0.0);
+        let mut at = 0.0;
+        let mut s = m.tick(0.0);
+        for i in 0..40 {
+            s = m.observe(&answer(0.5 * f64::from(i), 0.2, Quality::Ok), &th(), at); // 6 mm/h
+            at += 300.0;
+        }
+        assert_eq!(s.ice_level, IceLevel::Alarm);
+        let mut cleared_after = None;
+        for k in 1..=12 {
+            s = m.observe(&answer(0.3, 0.2, Quality::Ok), &th(), at);
+            at += 300.0;
+            if s.ice_level == IceLevel::Normal && cleared_after.is_none() {
+                cleared_after = Some(k);
+            }
+        }
+        // 3 answers confirm the drop (the third restarts the filter and counts once), then 4 more
+        // complete debounce_clear = 5.
+        assert_eq!(cleared_after, Some(3 + 4));
+        assert_eq!(s.rate_mm_per_h.map(|r| r.abs() < 0.5), Some(true), "rate window restarted: {:?}", s.rate_mm_per_h);
     }
 
     #[test]

@@ -6,9 +6,11 @@
 //! stale pipeline turns into a fault even when no measurement arrives.
 #![forbid(unsafe_code)]
 
+pub mod filter;
 mod machine;
 mod rate;
 
+pub use filter::{FilterParams, IceFilter, Verdict};
 pub use machine::AlarmMachine;
 pub use rate::{RateWindow, RATE_CAPACITY};
 
@@ -74,9 +76,27 @@ pub struct AlarmConfig {
     /// Keep the alarm indication on after the ice drops until an operator acknowledges it. On by
     /// default: an alarm that cleared by itself overnight must still be seen.
     pub latch_alarm: bool,
-    /// Count measurements of `degraded` quality as valid. On by default: degraded still carries a
-    /// number with an uncertainty, and during icing most frames are degraded by weather.
+    /// Count measurements of `degraded` quality as valid, under the same σ gate as `ok` ones. On
+    /// by default: degraded still carries a number with an uncertainty, and during icing most
+    /// frames are degraded by weather.
     pub accept_degraded: bool,
+    /// Largest 1σ of the radial thickness (mm) an answer may have to feed the alarm, whatever its
+    /// quality. 1.0 mm is the default hysteresis: a noisier answer could toggle a level by itself.
+    pub max_sigma_mm: f64,
+    /// Fastest change of radial thickness a real conductor shows (mm/h); an answer further from
+    /// the filtered thickness than this rate allows since the last used answer (plus 3σ) is
+    /// inconsistent. 25 mm/h is well above the heaviest freezing rain (glaze about 10 mm/h).
+    pub max_rate_mm_per_h: f64,
+    /// Largest change of the measured distance from the tracked distance of the (fixed)
+    /// conductor (%). 5 % is far above the distance noise (< 1 %) and wind sway, and far below
+    /// what locking onto another object gives.
+    pub max_distance_change_pct: f64,
+    /// Consecutive agreeing answers that confirm a sudden drop (shedding) or a new distance and
+    /// restart the filter. 3, like `debounce_raise`: one bad frame is not enough, three are.
+    pub shed_confirm: u16,
+    /// How fast the accretion rate may change (mm/h per hour): the filter's process noise. 10:
+    /// freezing rain starts and stops within the hour.
+    pub rate_change_mm_per_h2: f64,
 }
 
 impl Default for AlarmConfig {
@@ -93,6 +113,11 @@ impl Default for AlarmConfig {
             rate_min_span_s: 600.0,
             latch_alarm: true,
             accept_degraded: true,
+            max_sigma_mm: 1.0,
+            max_rate_mm_per_h: 25.0,
+            max_distance_change_pct: 5.0,
+            shed_confirm: 3,
+            rate_change_mm_per_h2: 10.0,
         }
     }
 }
@@ -117,6 +142,11 @@ impl AlarmConfig {
         check("rate_window_s", self.rate_window_s, 60.0, 86_400.0)?;
         check("rate_min_samples", self.rate_min_samples.into(), 2.0, RATE_CAPACITY as f64)?;
         check("rate_min_span_s", self.rate_min_span_s, 0.0, self.rate_window_s)?;
+        check("max_sigma_mm", self.max_sigma_mm, 0.001, 100.0)?;
+        check("max_rate_mm_per_h", self.max_rate_mm_per_h, 0.1, 1000.0)?;
+        check("max_distance_change_pct", self.max_distance_change_pct, 0.1, 100.0)?;
+        check("shed_confirm", self.shed_confirm.into(), 1.0, filter::MAX_CONFIRM as f64)?;
+        check("rate_change_mm_per_h2", self.rate_change_mm_per_h2, 0.0, 1000.0)?;
         if self.warning_threshold_mm >= self.alarm_threshold_mm {
             return Err(AlarmError::WarningNotBelowAlarm {
                 warning_mm: self.warning_threshold_mm.into(),
@@ -124,6 +154,18 @@ impl AlarmConfig {
             });
         }
         Ok(())
+    }
+
+    /// The gate and filter settings of this board section.
+    pub fn filter_params(&self) -> FilterParams {
+        FilterParams {
+            max_sigma_mm: self.max_sigma_mm,
+            accept_degraded: self.accept_degraded,
+            max_rate_mm_per_h: self.max_rate_mm_per_h,
+            max_distance_change_pct: self.max_distance_change_pct,
+            shed_confirm: self.shed_confirm,
+            rate_change_mm_per_h2: self.rate_change_mm_per_h2,
+        }
     }
 
     /// The default thresholds of this board section.
@@ -241,4 +283,12 @@ pub struct AlarmStatus {
     pub rate_mm_per_h: Option<f64>,
     /// Estimated time until the alarm threshold (h) when the rate is positive; 0 when already over.
     pub time_to_alarm_h: Option<f64>,
+    /// The filtered radial thickness the level is decided on (mm), once an answer was used.
+    pub filtered_mm: Option<f64>,
+    /// Its 1σ (mm).
+    pub filtered_sigma_mm: Option<f64>,
+    /// Answers used since the filter (re)started.
+    pub filtered_count: u32,
+    /// What the filter did with the last answer.
+    pub verdict: Verdict,
 }

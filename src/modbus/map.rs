@@ -4,7 +4,7 @@
 //! values (`u32`, `f32`) take two registers, **high word first**, and must be read in one
 //! request; scaled integers hold `value / scale`; "not available" is `0xFFFF` (u16),
 //! `0x7FFF` (i16), `0xFFFFFFFF` (u32) and NaN (f32). The whole input table fits one read
-//! (46 registers), and every read is answered from one snapshot, so values are consistent.
+//! (52 registers), and every read is answered from one snapshot, so values are consistent.
 
 use serde_json::{json, Value};
 

@@ -22,7 +22,7 @@ use Kind::{Bool, F32, I16, U16, U32};
 use Table::{Coil, Discrete, Holding, Input};
 
 /// Version of this map's layout (input register `map_version`); bumped on any address change.
-pub const MAP_VERSION: u16 = 1;
+pub const MAP_VERSION: u16 = 2;
 
 // ---- input registers: status and measurement block (0..=19) ----
 /// Status bits (bit n = discrete input n).
@@ -99,8 +99,20 @@ pub const FIRMWARE_MINOR: Point = p("firmware_minor", Input, 43, U16, 1.0, "", R
 pub const FIRMWARE_PATCH: Point = p("firmware_patch", Input, 44, U16, 1.0, "", R, "firmware version, patch");
 /// Map version.
 pub const MAP_VERSION_POINT: Point = p("map_version", Input, 45, U16, 1.0, "", R, "version of this register map layout");
+
+// ---- input registers: what the alarm decides on (46..=51), issue 15 ----
+/// Filtered thickness.
+pub const FILTERED_THICKNESS_MM: Point = p("filtered_thickness_mm", Input, 46, I16, 0.1, "mm", R, "radial thickness the alarm decides on: Kalman filter over the answers that passed the sigma gate and the consistency checks; not available before the first");
+/// Its uncertainty.
+pub const FILTERED_THICKNESS_SIGMA_MM: Point = p("filtered_thickness_sigma_mm", Input, 47, U16, 0.01, "mm", R, "1 sigma uncertainty of filtered_thickness_mm");
+/// Answers used.
+pub const FILTERED_COUNT: Point = p("filtered_count", Input, 48, U16, 1.0, "", R, "answers used by the filter since it (re)started (saturates)");
+/// What was done with the last answer.
+pub const ANSWER_USE: Point = p("answer_use", Input, 49, U16, 1.0, "", R, "what the alarm did with the last answer: 0 used, 1 used and filter restarted (confirmed drop or new distance), 2 no number, 3 gated (sigma above alarm.max_sigma_mm, or degraded refused), 4 inconsistent: distance jump, 5 inconsistent: faster than alarm.max_rate_mm_per_h");
+/// Filtered thickness, float.
+pub const FILTERED_THICKNESS_MM_F32: Point = p("filtered_thickness_mm_f32", Input, 50, F32, 1.0, "mm", R, "filtered_thickness_mm as float32");
 /// Input registers spanned.
-pub const INPUT_LEN: u16 = 46;
+pub const INPUT_LEN: u16 = 52;
 
 // ---- holding registers: settings (0..=8) ----
 /// Warning threshold.
@@ -167,7 +179,8 @@ pub const ALL_POINTS: &[Point] = &[
     RADIAL_THICKNESS_SIGMA_MM_F32, ICE_LOAD_KG_PER_M_F32, DISTANCE_M_F32,
     ACCRETION_RATE_MM_PER_H_F32, TIME_TO_ALARM_H_F32, UPTIME_S, HEARTBEAT, CAMERA_HEALTH,
     CALIBRATION_HEALTH, SETTINGS_DEFAULTED, FIRMWARE_MAJOR, FIRMWARE_MINOR, FIRMWARE_PATCH,
-    MAP_VERSION_POINT, WARNING_THRESHOLD_MM, ALARM_THRESHOLD_MM, HYSTERESIS_MM, DEBOUNCE_RAISE,
+    MAP_VERSION_POINT, FILTERED_THICKNESS_MM, FILTERED_THICKNESS_SIGMA_MM, FILTERED_COUNT,
+    ANSWER_USE, FILTERED_THICKNESS_MM_F32, WARNING_THRESHOLD_MM, ALARM_THRESHOLD_MM, HYSTERESIS_MM, DEBOUNCE_RAISE,
     DEBOUNCE_CLEAR, BARE_DIAMETER_MM, ICE_DENSITY_KG_PER_M3, MEASUREMENT_INTERVAL_S, UNIT_ID,
     ACKNOWLEDGE_ALARM, MEASURE_NOW, SETTINGS_UNLOCK, MEASUREMENT_VALID, WARNING, ALARM, FAULT,
     CAMERA_OK, CALIBRATION_OK, SETTINGS_DEFAULTED_BIT, ALARM_UNACKNOWLEDGED, SETTINGS_UNLOCKED,

@@ -80,6 +80,10 @@ impl RegisterSnapshot {
             calibration_ok: true,
             rate_mm_per_h: None,
             time_to_alarm_h: None,
+            filtered_mm: None,
+            filtered_sigma_mm: None,
+            filtered_count: 0,
+            verdict: crate::alarm::Verdict::NoNumber,
         };
         RegisterSnapshot::build(&SnapshotSource {
             measurement: None,
@@ -136,6 +140,11 @@ impl RegisterSnapshot {
         put(&mut r, &FIRMWARE_MINOR, FIRMWARE_VERSION.1.into());
         put(&mut r, &FIRMWARE_PATCH, FIRMWARE_VERSION.2.into());
         put(&mut r, &MAP_VERSION_POINT, MAP_VERSION.into());
+        put_opt(&mut r, &FILTERED_THICKNESS_MM, a.filtered_mm);
+        put_opt(&mut r, &FILTERED_THICKNESS_MM_F32, a.filtered_mm);
+        put_opt(&mut r, &FILTERED_THICKNESS_SIGMA_MM, a.filtered_sigma_mm);
+        put(&mut r, &FILTERED_COUNT, f64::from(a.filtered_count.min(65_534)));
+        put(&mut r, &ANSWER_USE, a.verdict.code().into());
         RegisterSnapshot { input: r, measured_at: src.measured_at, published_at: Instant::now() }
     }
 

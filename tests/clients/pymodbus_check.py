@@ -19,7 +19,7 @@ except ImportError as e:  # the Rust test turns this into a SKIP
     print(f"SKIP: pymodbus not importable: {e}")
     sys.exit(77)
 
-INPUT_LEN, HOLDING_LEN, COIL_LEN, DISCRETE_LEN = 46, 9, 3, 10
+INPUT_LEN, HOLDING_LEN, COIL_LEN, DISCRETE_LEN = 52, 9, 3, 10
 
 failures = []
 
