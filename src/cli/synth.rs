@@ -44,6 +44,15 @@ pub struct SynthArgs {
     /// Snow flakes per image (independent in each camera).
     #[arg(long, default_value_t = 0)]
     pub snow: u32,
+    /// Render an icing event (TOML, see `fixtures/events/`) into OUT_DIR: `calib.yml`, then one
+    /// folder per frame (`f00000/` ...) with left.png, right.png and truth.json (with its
+    /// `event` truth); the per-scene options above are ignored.
+    #[arg(long, conflicts_with = "random_event")]
+    pub sequence: Option<PathBuf>,
+    /// Render a random icing event drawn from this seed (lab rig at quarter size at 0.8 m, 10 min interval;
+    /// its event.toml is written beside the frames).
+    #[arg(long)]
+    pub random_event: Option<u64>,
 }
 
 impl SynthArgs {
@@ -68,8 +77,29 @@ impl SynthArgs {
     }
 }
 
-/// Renders the scene and writes it.
+/// Renders an event file (or a random event) into `out`.
+fn run_event(spec: &crate::synth::sequence::EventSpec, out: &std::path::Path) -> Result<(), super::CliError> {
+    let n = spec.frames();
+    println!("{}: event {}, {} frames every {} s ({:.1} h)", out.display(), spec.name, n, spec.interval_s, spec.hours());
+    let mut progress = |k: usize| {
+        if (k + 1) % 20 == 0 || k + 1 == n {
+            eprintln!("  frame {}/{n}", k + 1);
+        }
+    };
+    let s = crate::synth::render_event(spec, out, &mut progress).map_err(|e| super::CliError::Input(e.to_string()))?;
+    println!("{}: {} frames ({} dropouts) at {}x{}, {:.0} ms per rendered frame; replay with: icesight simulate --frames {} --calib {} --clock virtual --once --out DIR", out.display(), s.frames, s.dropouts, s.size.0, s.size.1, s.ms_per_frame, out.display(), out.join("calib.yml").display());
+    Ok(())
+}
+
+/// Renders the scene (or the event) and writes it.
 pub fn run(args: &SynthArgs) -> Result<(), super::CliError> {
+    if let Some(p) = &args.sequence {
+        let spec = crate::synth::sequence::EventSpec::load(p).map_err(|e| super::CliError::Input(e.to_string()))?;
+        return run_event(&spec, &args.out_dir);
+    }
+    if let Some(seed) = args.random_event {
+        return run_event(&crate::synth::sequence::EventSpec::random(seed), &args.out_dir);
+    }
     let cfg = args.config();
     let scene = render(&cfg).map_err(|e| super::CliError::Input(e.to_string()))?;
     scene.write(&args.out_dir).map_err(|e| super::CliError::Input(e.to_string()))?;

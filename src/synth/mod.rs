@@ -4,11 +4,14 @@
 pub mod chessboard;
 mod config;
 mod render;
+pub mod sequence;
+mod sequence_render;
 mod texture;
 mod truth;
 mod truthfile;
 
 pub use config::{Preset, SceneConfig};
+pub use sequence_render::{render_event, EventSummary};
 pub use texture::Rng;
 pub use truth::{Background, Correspondence, Eye, Hit, Truth};
 
