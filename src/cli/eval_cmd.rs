@@ -30,8 +30,12 @@ pub fn parse_method_set(s: &str) -> Result<MethodSet, String> {
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
     /// Scene folders, each with left.png, right.png, truth.json and (for rectification) calib.yml.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "events")]
     pub dirs: Vec<PathBuf>,
+    /// Score icing events instead: folders written by `icesight simulate --out` (each with its
+    /// event.csv): false and missed alarms, alarm delay, forecast error, camera dropouts.
+    #[arg(long, num_args = 1.., value_name = "DIR", conflicts_with = "dirs")]
+    pub events: Vec<PathBuf>,
     /// Method, a comma-separated list, or `all` (the paper's Table 1 over every method).
     #[arg(long, default_value = "icesight", value_parser = parse_method_set)]
     pub method: MethodSet,
@@ -53,6 +57,9 @@ pub struct EvalArgs {
 /// Runs `icesight eval`. Pairs that fail are reported and skipped; the command fails only when
 /// every pair failed.
 pub fn run(args: &EvalArgs) -> Result<(), CliError> {
+    if !args.events.is_empty() {
+        return run_events(args);
+    }
     let stages = args.stages.iter().map(|s| parse_stage(s)).collect::<Result<Vec<_>, _>>()?;
     let icesight_config = args.config.as_deref().map(load_pipeline_config).transpose()?;
     let opts = EvalOptions { methods: args.method.0.clone(), stages, plots: args.plots.clone(), icesight_config };
@@ -73,6 +80,23 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
     }
     if !report.pairs.is_empty() && failures.len() == report.pairs.len() {
         return Err(CliError::Input(format!("all {} pair runs failed", failures.len())));
+    }
+    Ok(())
+}
+
+/// `icesight eval --events DIR...`: one line of scores per event and the totals.
+fn run_events(args: &EvalArgs) -> Result<(), CliError> {
+    use crate::eval::{event, event_score};
+    let mut scores = Vec::new();
+    for d in &args.events {
+        let rows = event::read_csv(d).map_err(|e| CliError::Input(e.to_string()))?;
+        let name = d.file_name().map_or_else(|| d.display().to_string(), |n| n.to_string_lossy().into_owned());
+        scores.push(event_score::score(&name, &rows));
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&scores).map_err(|e| CliError::Internal(e.to_string()))?);
+    } else {
+        print!("{}", event_score::table(&scores));
     }
     Ok(())
 }

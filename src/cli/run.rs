@@ -30,6 +30,8 @@ pub struct Overrides<'a> {
     pub modbus: Option<std::net::SocketAddr>,
     /// Replay once and stop.
     pub once: bool,
+    /// Simulated time, one interval per frame, as fast as the CPU allows.
+    pub virtual_clock: bool,
 }
 
 /// Loads the board and starts the device with `observer` on every cycle.
@@ -47,6 +49,12 @@ pub fn start(board: &Board, o: &Overrides<'_>, observer: Box<dyn FnMut(&Report) 
     }
     if let Some(c) = o.calib {
         cfg.calibration = c.to_path_buf();
+    }
+    cfg.virtual_clock = o.virtual_clock;
+    if o.virtual_clock {
+        // A simulated event neither persists settings nor keeps a diagnostics picture.
+        cfg.settings_path = None;
+        cfg.diagnostics_dir = None;
     }
     cfg.validate().map_err(|e| input(e.to_string()))?;
     let opened = source::open(&board.camera, o.frames, o.once).map_err(|e| input(e.to_string()))?;

@@ -5,6 +5,7 @@ use super::run::{start, Overrides};
 use super::CliError;
 use crate::board::Board;
 use crate::device::Report;
+use crate::eval::event::{frame_truth, EventRow};
 use crate::measure::Quality;
 use crate::modbus::map::{self, Table};
 use std::io::Write as _;
@@ -32,9 +33,27 @@ pub struct SimulateArgs {
     /// [default: the board's modbus.tcp].
     #[arg(long)]
     pub modbus: Option<SocketAddr>,
-    /// Seconds between measurements [default: the board's measure.interval_s].
+    /// Seconds between measurements [default: the board's measure.interval_s; with the virtual
+    /// clock, the event's interval_s from FRAMES/event.toml].
     #[arg(long)]
     pub interval: Option<f64>,
+    /// `real`: measure every interval of wall time; `virtual`: simulated time advances one
+    /// interval per frame and the loop runs as fast as the CPU allows (events).
+    #[arg(long, value_enum, default_value = "real")]
+    pub clock: Clock,
+    /// Write `event.csv` (one row per frame: truth, raw answer, filtered value, levels,
+    /// forecast) and `event.png` (thickness over time) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// The loop's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Clock {
+    /// Wall time.
+    Real,
+    /// Simulated time: one interval per frame.
+    Virtual,
 }
 
 /// One line per cycle, only numbers the measurement produced.
@@ -87,10 +106,37 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
         None => Board::embedded_default(),
     }
     .map_err(|e| CliError::Input(e.to_string()))?;
-    let o = Overrides { frames: args.frames.as_deref(), calib: args.calib.as_deref(), interval_s: args.interval, modbus: args.modbus, once: args.once };
-    let printer = Box::new(|r: &Report| {
+    let virtual_clock = args.clock == Clock::Virtual;
+    let event_interval = match (&args.frames, virtual_clock, args.interval) {
+        (Some(f), true, None) if f.join("event.toml").is_file() => {
+            Some(crate::synth::sequence::EventSpec::load(&f.join("event.toml")).map_err(|e| CliError::Input(e.to_string()))?.interval_s)
+        }
+        _ => None,
+    };
+    let interval_s = args.interval.or(event_interval);
+    let o = Overrides { frames: args.frames.as_deref(), calib: args.calib.as_deref(), interval_s, modbus: args.modbus, once: args.once, virtual_clock };
+    if let Some(d) = &args.out {
+        std::fs::create_dir_all(d).map_err(|e| CliError::Input(format!("{}: {e}", d.display())))?;
+    }
+    let rows = std::sync::Arc::new(std::sync::Mutex::new(Vec::<EventRow>::new()));
+    let sink = std::sync::Arc::clone(&rows);
+    let frames = args.frames.clone();
+    let bare_mm = f64::from(board.measure.bare_diameter_mm);
+    let keep = args.out.is_some();
+    let printer = Box::new(move |r: &Report| {
         let mut out = std::io::stdout().lock();
         let _ = writeln!(out, "{}", report_line(r));
+        if keep {
+            let mut row = EventRow::new(r.count, r.pair.unwrap_or(""), r.time_s, r.measurement, r.alarm);
+            if let (Some(f), Some(p)) = (&frames, r.pair) {
+                if let Some((t, d, dropout)) = frame_truth(&f.join(p), bare_mm) {
+                    (row.truth_t_mm, row.truth_d_mm, row.truth_dropout) = (t, d, dropout);
+                }
+            }
+            if let Ok(mut v) = sink.lock() {
+                v.push(row);
+            }
+        }
     });
     let mut device = start(&board, &o, printer)?;
     match device.tcp_addr() {
@@ -104,7 +150,23 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
         println!("modbus: input registers 0..{} read back over TCP from {addr} (FC 4, as SCADA reads them):", map::INPUT_LEN);
         print!("{}", registers_table(&regs));
     }
+    let th = device.settings().current().thresholds();
+    let used_interval_s = interval_s.unwrap_or(board.measure.interval_s);
     let s = device.shutdown().map_err(|e| CliError::Internal(e.to_string()))?;
+    if let Some(d) = &args.out {
+        let mut rows = rows.lock().map(|v| v.clone()).unwrap_or_default();
+        for r in &mut rows {
+            (r.warning_mm, r.alarm_mm, r.hysteresis_mm, r.interval_s) = (th.warning_mm, th.alarm_mm, th.hysteresis_mm, used_interval_s);
+        }
+        let csv = d.join("event.csv");
+        crate::eval::event::write_csv(&csv, &rows).map_err(|e| CliError::Internal(e.to_string()))?;
+        let title = args.frames.as_ref().and_then(|f| f.file_name()).map_or("event".to_string(), |n| n.to_string_lossy().into_owned());
+        let png = d.join("event.png");
+        crate::eval::event_plot::plot(&png, &title, &rows).map_err(|e| CliError::Internal(e.to_string()))?;
+        let score = crate::eval::event_score::score(&title, &rows);
+        println!("simulate: wrote {} ({} rows) and {}", csv.display(), rows.len(), png.display());
+        print!("{}", crate::eval::event_score::table(std::slice::from_ref(&score)));
+    }
     println!(
         "simulate: {} measurement(s), {} camera fault(s){}",
         s.measurements,

@@ -54,6 +54,8 @@ pub struct Report<'a> {
     pub error: Option<&'a CaptureError>,
     /// Stage times.
     pub timings: Timings,
+    /// The loop's clock at this cycle (s since start; simulated with the virtual clock).
+    pub time_s: f64,
 }
 
 /// Camera health as the loop tracks it.
@@ -82,6 +84,8 @@ pub struct Engine {
     camera: CameraState,
     interval_s: f64,
     camera_faults: u32,
+    /// Simulated seconds since start, with the virtual clock.
+    virtual_s: Option<f64>,
 }
 
 /// `v` rounded to `digits` decimals, for log lines that stay numbers in JSON.
@@ -126,7 +130,11 @@ impl Engine {
             last_at: None,
             camera: CameraState::default(),
             camera_faults: 0,
+            virtual_s: None,
         };
+        if e.cfg.virtual_clock {
+            e.virtual_s = Some(0.0);
+        }
         let s = *e.settings.borrow_and_update();
         e.apply_settings(&s, false);
         e.publish();
@@ -151,7 +159,12 @@ impl Engine {
     }
 
     fn now_s(&self) -> f64 {
-        self.started.elapsed().as_secs_f64()
+        self.virtual_s.unwrap_or_else(|| self.started.elapsed().as_secs_f64())
+    }
+
+    /// True when the loop runs on simulated time (see [`super::DeviceConfig::virtual_clock`]).
+    pub fn is_virtual(&self) -> bool {
+        self.virtual_s.is_some()
     }
 
     fn publish(&mut self) {
@@ -260,12 +273,21 @@ impl Engine {
                 total_ms = round(timings.total_ms, 1), "measurement"
             );
         }
-        observer(&Report { count: self.count, pair: self.source.pair_name(), measurement: m, alarm: &self.status, error, timings });
+        observer(&Report { count: self.count, pair: self.source.pair_name(), measurement: m, alarm: &self.status, error, timings, time_s: now_s });
     }
 
     /// One cycle: capture a pair, rectify, measure, update the alarm, publish. A failing camera
-    /// is reopened (when it needs it) and reported as a fault; nothing here fails.
+    /// is reopened (when it needs it) and reported as a fault; nothing here fails. With the
+    /// virtual clock, simulated time then advances by one interval.
     pub fn measure_once(&mut self, observer: &mut dyn FnMut(&Report)) -> Cycle {
+        let cycle = self.cycle(observer);
+        if let (Some(t), false) = (self.virtual_s.as_mut(), cycle == Cycle::EndOfStream) {
+            *t += self.interval_s;
+        }
+        cycle
+    }
+
+    fn cycle(&mut self, observer: &mut dyn FnMut(&Report)) -> Cycle {
         let t0 = Instant::now();
         self.follow_settings();
         if self.camera.needs_reopen {

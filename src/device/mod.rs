@@ -131,6 +131,9 @@ pub struct DeviceConfig {
     pub tick_s: f64,
     /// `cv::setNumThreads` value.
     pub opencv_threads: i32,
+    /// Simulated time: each cycle is one `interval_s` after the previous one, and the loop runs
+    /// the next cycle at once (as fast as the CPU allows). Host simulation of events only.
+    pub virtual_clock: bool,
 }
 
 /// Camera retry: first after 1 s, doubling up to 60 s (a USB camera re-enumerates in a few
@@ -168,6 +171,7 @@ impl DeviceConfig {
             backoff: DEFAULT_BACKOFF,
             tick_s: 1.0,
             opencv_threads: board.opencv_threads()?,
+            virtual_clock: false,
         })
     }
 

@@ -125,8 +125,17 @@ impl Device {
                             finished = true;
                             break;
                         }
-                        next_measure = engine.next_due(now).max(Instant::now());
                         stamp(&sh);
+                        if !engine.is_virtual() {
+                            next_measure = engine.next_due(now).max(Instant::now());
+                            continue;
+                        }
+                        // Simulated time: the next cycle is due at once; only the commands wait.
+                        match loop_rx.try_recv() {
+                            Ok(LoopMsg::Command(Command::AcknowledgeAlarm)) => engine.acknowledge(),
+                            Ok(LoopMsg::Command(Command::MeasureNow)) | Err(std::sync::mpsc::TryRecvError::Empty) => {}
+                            Ok(LoopMsg::Stop) | Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+                        }
                         continue;
                     }
                     if now >= next_tick {

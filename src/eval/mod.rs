@@ -2,6 +2,9 @@
 //! definitions), the paper's Table 1 as mean ± sd per method, PNG charts and annotated images.
 
 pub mod bench;
+pub mod event;
+pub mod event_plot;
+pub mod event_score;
 pub mod metrics;
 pub mod plots;
 pub mod report;
