@@ -11,6 +11,7 @@ mod cli;
 mod cross;
 mod device;
 mod eval;
+mod event;
 mod fuzz_regressions;
 mod measure;
 mod modbus;

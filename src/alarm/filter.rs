@@ -215,6 +215,16 @@ impl IceFilter {
         };
         let verdict = check(&self.params, track, &a);
         if verdict == Verdict::Used {
+            track.predict(a.at_s, q);
+            let r = a.sigma_mm * a.sigma_mm;
+            if (a.t_mm - track.t_mm).abs() > BOUND_SIGMAS * (track.p[0][0] + r).sqrt() {
+                // A change beyond the noise that the time since the last used answer allows (a
+                // gap, or a drop taken before it was confirmed): start the level over from it,
+                // rate unknown, instead of letting the rate swing and overshoot.
+                let y = a.t_mm - track.t_mm;
+                track.rate_mm_per_s = 0.0;
+                track.p = [[track.p[0][0].max(y * y), 0.0], [0.0, prior * prior]];
+            }
             track.update(&a, q);
             self.run.clear();
             return Verdict::Used;

@@ -76,6 +76,12 @@ impl AlarmMachine {
         self.camera_ok = m.reason != Reason::CameraFault;
         self.calibration_ok = !matches!(m.reason, Reason::CalibrationInvalid | Reason::CalibrationMismatch);
         self.verdict = self.filter.observe(m, now_s);
+        if matches!(self.verdict, Verdict::DistanceJump | Verdict::TooFast) {
+            // A precise answer the filter finds inconsistent still shows a working chain: it
+            // keeps the stale fault away (a shedding being confirmed is not a fault); answers
+            // refused by the σ gate do not.
+            self.last_valid_s = Some(now_s);
+        }
         if self.verdict == Verdict::Restarted {
             // Shedding or a new distance: the window's samples describe the ice that is gone.
             self.rate = RateWindow::new();

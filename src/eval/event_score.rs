@@ -110,7 +110,8 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
         let steps: Option<Vec<f64>> = (i - per_h + 1..=i).map(|j| Some(truth[j]? - truth[j - 1]?)).collect();
         let Some(steps) = steps else { continue };
         let step = steps[0];
-        if step <= 0.0 || steps.iter().any(|d| (d - step).abs() > 1e-6) {
+        // The CSV keeps 3 decimals: steps equal within 2 µm are the same rate.
+        if step <= 0.0 || steps.iter().any(|d| (d - step).abs() > 2e-3) {
             continue;
         }
         let (Some(t), rate) = (truth[i], step * 3600.0 / r.interval_s) else { continue };
