@@ -9,9 +9,10 @@
 //!    `max_distance_change_pct` of the tracked distance, and its thickness cannot change faster
 //!    than `max_rate_mm_per_h` (plus 3σ of noise) since the last used answer;
 //! 3. the **filter**: a constant-rate Kalman filter weighs each used answer by its own σ, with a
-//!    Huber weight so that one answer at the edge of the consistency bounds moves it little.
+//!    Huber weight; an answer more than 3σ from its prediction is an `outlier` (answers often
+//!    understate their σ: −1.5 ± 0.6 mm on 4.4 mm of ice was seen) and is not used alone.
 //!
-//! Shedding is a real, sudden drop: a drop (or a new distance) that `shed_confirm` consecutive
+//! Shedding is a real, sudden drop: a drop (or a new distance, or an outlier) that `shed_confirm` consecutive
 //! answers agree on restarts the filter at the new value, and the alarm then clears through its
 //! normal debounce. A sudden *rise* is never confirmed: ice cannot grow that fast, and a
 //! consistent wrong answer (a neighbouring line) must not raise an alarm; the allowance grows
@@ -47,10 +48,14 @@ pub enum Verdict {
     DistanceJump,
     /// Inconsistent: the thickness changed faster than `max_rate_mm_per_h` allows.
     TooFast,
+    /// Inconsistent: physically possible, but more than 3σ from the filter's prediction (an
+    /// answer whose own σ understates its error); confirmed like a drop.
+    Outlier,
 }
 
 impl Verdict {
-    /// Register code: 0 used, 1 used and restarted, 2 no number, 3 gated, 4 distance jump, 5 too fast.
+    /// Register code: 0 used, 1 used and restarted, 2 no number, 3 gated, 4 distance jump, 5 too
+    /// fast, 6 outlier.
     pub fn code(self) -> u16 {
         match self {
             Verdict::Used => 0,
@@ -59,6 +64,7 @@ impl Verdict {
             Verdict::Gated => 3,
             Verdict::DistanceJump => 4,
             Verdict::TooFast => 5,
+            Verdict::Outlier => 6,
         }
     }
 
@@ -69,7 +75,7 @@ impl Verdict {
 
     /// True for the two consistency failures (the CSV's and the plot's `inconsistent`).
     pub fn inconsistent(self) -> bool {
-        matches!(self, Verdict::DistanceJump | Verdict::TooFast)
+        matches!(self, Verdict::DistanceJump | Verdict::TooFast | Verdict::Outlier)
     }
 }
 
@@ -213,24 +219,23 @@ impl IceFilter {
             self.track = Some(Track::start(&a, prior));
             return Verdict::Used;
         };
-        let verdict = check(&self.params, track, &a);
+        let mut verdict = check(&self.params, track, &a);
         if verdict == Verdict::Used {
-            track.predict(a.at_s, q);
-            let r = a.sigma_mm * a.sigma_mm;
-            if (a.t_mm - track.t_mm).abs() > BOUND_SIGMAS * (track.p[0][0] + r).sqrt() {
-                // A change beyond the noise that the time since the last used answer allows (a
-                // gap, or a drop taken before it was confirmed): start the level over from it,
-                // rate unknown, instead of letting the rate swing and overshoot.
-                let y = a.t_mm - track.t_mm;
-                track.rate_mm_per_s = 0.0;
-                track.p = [[track.p[0][0].max(y * y), 0.0], [0.0, prior * prior]];
+            let mut predicted = track.clone();
+            predicted.predict(a.at_s, q);
+            let s = predicted.p[0][0] + a.sigma_mm * a.sigma_mm;
+            if (a.t_mm - predicted.t_mm).abs() > BOUND_SIGMAS * s.sqrt() {
+                verdict = Verdict::Outlier;
             }
+        }
+        if verdict == Verdict::Used {
             track.update(&a, q);
             self.run.clear();
             return Verdict::Used;
         }
         // A drop or a new distance may be real: keep a run of answers that agree with each other.
-        let confirmable = verdict == Verdict::DistanceJump || a.t_mm < track.t_mm;
+        // An outlier is within the physical rate: confirmed whichever way it went.
+        let confirmable = verdict != Verdict::TooFast || a.t_mm < track.t_mm;
         if !confirmable {
             self.run.clear();
             return verdict;
@@ -340,6 +345,9 @@ mod tests {
         }
         assert_eq!(f.observe(&answer(3.1, 0.2, 6.6, Quality::Ok), 1200.0), Verdict::DistanceJump);
         assert_eq!(f.observe(&answer(3.1, 0.2, 6.1, Quality::Ok), 1500.0), Verdict::Used, "within 5 %");
+        // A degraded answer that understates its σ (seen: -1.5 ± 0.6 mm on 4.4 mm of ice).
+        assert_eq!(f.observe(&answer(-1.5, 0.6, 6.0, Quality::Degraded), 2400.0), Verdict::Outlier);
+        assert!((f.thickness_mm().unwrap_or(0.0) - 3.0).abs() < 0.2);
         assert!((f.distance_m().unwrap_or(0.0) - 6.0).abs() < 1e-9);
     }
 
@@ -354,8 +362,13 @@ mod tests {
             assert_eq!(f.observe(&answer(30.0, 0.2, 6.0, Quality::Ok), 1200.0 + 300.0 * f64::from(i)), Verdict::TooFast, "answer {i}");
         }
         assert!(f.thickness_mm().unwrap_or(99.0) < 2.5);
-        // 70 minutes after the last used answer the same value is within 25 mm/h.
-        assert_eq!(f.observe(&answer(30.0, 0.2, 6.0, Quality::Ok), 900.0 + 4200.0), Verdict::Used);
+        // 70 minutes after the last used answer the same value is within 25 mm/h, but far from
+        // the prediction: an outlier until three answers agree on it.
+        assert_eq!(f.observe(&answer(30.0, 0.2, 6.0, Quality::Ok), 900.0 + 4200.0), Verdict::Outlier);
+        assert_eq!(f.observe(&answer(30.1, 0.2, 6.0, Quality::Ok), 900.0 + 4500.0), Verdict::Outlier);
+        // The third agrees (restart), unless the prediction has widened enough after 80 minutes.
+        assert!(f.observe(&answer(30.0, 0.2, 6.0, Quality::Ok), 900.0 + 4800.0).used());
+        assert!(f.thickness_mm().unwrap_or(0.0) > 20.0, "{:?}", f.thickness_mm());
     }
 
     #[test]

@@ -14,6 +14,10 @@ struct Pending {
     /// Where the run would take the level: the least extreme candidate seen in the run, so a
     /// level is entered only after `debounce` measurements that all qualify for it.
     target: IceLevel,
+    /// Trailing measurements of an upward run that qualify for `Alarm`: when the run enters
+    /// `Warning`, they already count towards the alarm (fast growth crosses both thresholds
+    /// within one debounce; without this the alarm came a whole debounce later).
+    alarm_tail: u16,
 }
 
 /// The alarm logic of one conductor. Create once, feed every measurement, tick between them.
@@ -113,13 +117,15 @@ impl AlarmMachine {
             self.pending = None;
         } else {
             let up = cand > self.level;
+            let tail = |prev: u16| if up && cand == IceLevel::Alarm { prev.saturating_add(1) } else { 0 };
             let p = match self.pending {
                 Some(p) if p.up == up => Pending {
                     up,
                     count: p.count.saturating_add(1),
                     target: if up { p.target.min(cand) } else { p.target.max(cand) },
+                    alarm_tail: tail(p.alarm_tail),
                 },
-                _ => Pending { up, count: 1, target: cand },
+                _ => Pending { up, count: 1, target: cand, alarm_tail: tail(0) },
             };
             let needed = if up { th.debounce_raise } else { th.debounce_clear }.max(1);
             if p.count >= needed {
@@ -127,7 +133,7 @@ impl AlarmMachine {
                     self.unacknowledged = true;
                 }
                 self.level = p.target;
-                self.pending = None;
+                self.pending = (p.target == IceLevel::Warning && p.alarm_tail > 0).then_some(Pending { up: true, count: p.alarm_tail, target: IceLevel::Alarm, alarm_tail: p.alarm_tail });
             } else {
                 self.pending = Some(p);
             }
@@ -240,6 +246,15 @@ mod tests {
         let mut m = AlarmMachine::new(AlarmConfig::default(), 0.0);
         assert_eq!(feed(&mut m, &[7.0, 12.0, 12.0], 0.0).ice_level, IceLevel::Warning);
         assert_eq!(feed(&mut m, &[12.0, 12.0, 12.0], 200.0).ice_level, IceLevel::Alarm);
+    }
+
+    #[test]
+    fn fast_growth_counts_alarm_answers_seen_while_entering_warning() {
+        let mut m = AlarmMachine::new(AlarmConfig::default(), 0.0);
+        // 7, 8 qualify for warning, 11 for alarm: warning entered at 11, which counts for the alarm.
+        assert_eq!(feed(&mut m, &[7.0, 8.0, 11.0], 0.0).ice_level, IceLevel::Warning);
+        assert_eq!(m.observe_thickness(11.5, &th(), 300.0).ice_level, IceLevel::Warning);
+        assert_eq!(m.observe_thickness(12.0, &th(), 360.0).ice_level, IceLevel::Alarm);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! operator acknowledges, by design, so it is not what is scored):
 //! - a **false alarm** frame shows warning or alarm while the true thickness is below
 //!   warning − hysteresis, except while a real drop clears through its confirmation and
-//!   debounce (`CLEAR_GRACE` intervals after the truth fell below that line);
+//!   debounce (the first `CLEAR_GRACE` answers after the truth fell below that line);
 //! - a **missed alarm** is a true crossing of the alarm threshold (truth stays above it for at
 //!   least three frames) with no alarm level before the truth falls back;
 //! - the **delay** is frames from the first true frame at or above the alarm threshold to the
@@ -17,7 +17,7 @@
 
 use super::event::EventRow;
 
-/// Intervals after the truth fell below warning − hysteresis during which a shown level is the
+/// Answers after the truth fell below warning − hysteresis during which a shown level is the
 /// normal clearing (shed_confirm 3 + debounce_clear 5), not a false alarm.
 pub const CLEAR_GRACE: usize = 8;
 /// Target delay of the alarm after the true crossing (intervals).
@@ -42,6 +42,9 @@ pub struct EventScore {
     pub missed: usize,
     /// Delay of each alarm after its crossing (intervals).
     pub delays: Vec<i64>,
+    /// The same delay counted in frames that had a measured number (a camera lost or a frame
+    /// without a measurement at the crossing delays any alarm: no data, no level change).
+    pub delays_answers: Vec<i64>,
     /// Lead of the warning before each true alarm crossing (intervals; positive = before).
     pub warning_leads: Vec<i64>,
     /// Frames where the forecast was scored.
@@ -74,7 +77,8 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
     for (r, t) in rows.iter().zip(&truth) {
         let Some(t) = *t else { continue };
         let low = t < r.warning_mm - r.hysteresis_mm;
-        since_high = if low { since_high.saturating_add(1) } else { 0 };
+        // The grace counts answers, not frames: without numbers a level cannot clear (by design).
+        since_high = if !low { 0 } else if r.t_mm.is_some() { since_high.saturating_add(1) } else { since_high };
         if low && r.ice_level >= 1 && since_high > CLEAR_GRACE {
             s.false_alarm_frames += 1;
         }
@@ -88,7 +92,11 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
             let end = (k..rows.len()).find(|&i| !above(i)).unwrap_or(rows.len());
             let first_alarm = (0..end).find(|&i| rows[i].ice_level >= 2 && (i >= k || rows[i..k].iter().all(|r| r.ice_level >= 2)));
             match first_alarm {
-                Some(i) => s.delays.push(i as i64 - k as i64),
+                Some(i) => {
+                    s.delays.push(i as i64 - k as i64);
+                    let answered = rows[k.min(i)..i].iter().filter(|r| r.t_mm.is_some()).count() as i64;
+                    s.delays_answers.push(if i >= k { answered } else { -answered });
+                }
                 None => s.missed += 1,
             }
             let start = (0..k).rev().find(|&i| rows[i].ice_level == 0).map_or(0, |i| i + 1);
@@ -152,11 +160,11 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
 
 /// The table of many events' scores, one line each, and the totals.
 pub fn table(scores: &[EventScore]) -> String {
-    let mut out = String::from("| event | frames | used | false-alarm frames | alarm crossings | missed | delay (intervals) | warning lead | forecast within 25 % | forecast median error | dropouts shown as fault, level kept |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut out = String::from("| event | frames | used | false-alarm frames | alarm crossings | missed | delay (intervals) | delay (answers) | warning lead | forecast within 25 % | forecast median error | dropouts shown as fault, level kept |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     let list = |v: &[i64]| if v.is_empty() { "—".to_string() } else { v.iter().map(i64::to_string).collect::<Vec<_>>().join(", ") };
     for s in scores {
         out.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             s.name,
             s.frames,
             s.used,
@@ -164,6 +172,7 @@ pub fn table(scores: &[EventScore]) -> String {
             s.crossings,
             s.missed,
             list(&s.delays),
+            list(&s.delays_answers),
             list(&s.warning_leads),
             if s.forecast_frames == 0 { "—".to_string() } else { format!("{}/{}", s.forecast_within, s.forecast_frames) },
             s.forecast_median.map_or("—".to_string(), |m| format!("{:.0} %", m * 100.0)),
@@ -172,14 +181,16 @@ pub fn table(scores: &[EventScore]) -> String {
     }
     let sum = |f: &dyn Fn(&EventScore) -> usize| scores.iter().map(f).sum::<usize>();
     let delays: Vec<i64> = scores.iter().flat_map(|s| s.delays.clone()).collect();
+    let answers: Vec<i64> = scores.iter().flat_map(|s| s.delays_answers.clone()).collect();
     out.push_str(&format!(
-        "\ntotal: {} events, {} false-alarm frames in {} events, {} of {} alarm crossings missed, delay max {} (target <= {TARGET_DELAY}), forecast within 25 % on {} of {} frames, dropouts {}/{} shown as fault with the level kept\n",
+        "\ntotal: {} events, {} false-alarm frames in {} events, {} of {} alarm crossings missed, delay max {} intervals (target <= {TARGET_DELAY}), {} answers, forecast within 25 % on {} of {} frames, dropouts {}/{} shown as fault with the level kept\n",
         scores.len(),
         sum(&|s| s.false_alarm_frames),
         scores.iter().filter(|s| s.false_alarm_frames > 0).count(),
         sum(&|s| s.missed),
         sum(&|s| s.crossings),
         delays.iter().max().map_or("—".to_string(), i64::to_string),
+        answers.iter().max().map_or("—".to_string(), i64::to_string),
         sum(&|s| s.forecast_within),
         sum(&|s| s.forecast_frames),
         sum(&|s| s.dropouts_ok),

@@ -108,7 +108,7 @@ pub const FILTERED_THICKNESS_SIGMA_MM: Point = p("filtered_thickness_sigma_mm", 
 /// Answers used.
 pub const FILTERED_COUNT: Point = p("filtered_count", Input, 48, U16, 1.0, "", R, "answers used by the filter since it (re)started (saturates)");
 /// What was done with the last answer.
-pub const ANSWER_USE: Point = p("answer_use", Input, 49, U16, 1.0, "", R, "what the alarm did with the last answer: 0 used, 1 used and filter restarted (confirmed drop or new distance), 2 no number, 3 gated (sigma above alarm.max_sigma_mm, or degraded refused), 4 inconsistent: distance jump, 5 inconsistent: faster than alarm.max_rate_mm_per_h");
+pub const ANSWER_USE: Point = p("answer_use", Input, 49, U16, 1.0, "", R, "what the alarm did with the last answer: 0 used, 1 used and filter restarted (confirmed drop or new distance), 2 no number, 3 gated (sigma above alarm.max_sigma_mm, or degraded refused), 4 inconsistent: distance jump, 5 inconsistent: faster than alarm.max_rate_mm_per_h, 6 inconsistent: more than 3 sigma from the filter (outlier)");
 /// Filtered thickness, float.
 pub const FILTERED_THICKNESS_MM_F32: Point = p("filtered_thickness_mm_f32", Input, 50, F32, 1.0, "mm", R, "filtered_thickness_mm as float32");
 /// Input registers spanned.
