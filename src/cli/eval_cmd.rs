@@ -30,8 +30,25 @@ pub fn parse_method_set(s: &str) -> Result<MethodSet, String> {
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
     /// Scene folders, each with left.png, right.png, truth.json and (for rectification) calib.yml.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "random")]
     pub dirs: Vec<PathBuf>,
+    /// Evaluate the measurement (diameter against truth) instead of the key-point matches;
+    /// with `--random N` on N randomized scenes rendered in memory.
+    #[arg(long, requires = "random")]
+    pub measure: bool,
+    /// Render and measure N randomized scenes (seeds S, S+1, …; `--measure`).
+    #[arg(long, value_name = "N", requires = "measure", conflicts_with = "dirs")]
+    pub random: Option<usize>,
+    /// First seed of `--random`.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Only lab or only field scenes with `--random` [default: drawn per seed].
+    #[arg(long, value_enum)]
+    pub preset: Option<crate::synth::Preset>,
+    /// With `--random`: write every wrong or invalid scene as a folder `DIR/seed-N` that
+    /// `icesight measure` reads (left.png, right.png, calib.yml, truth.json, answer.json).
+    #[arg(long, value_name = "DIR")]
+    pub dump: Option<PathBuf>,
     /// Method, a comma-separated list, or `all` (the paper's Table 1 over every method).
     #[arg(long, default_value = "icesight", value_parser = parse_method_set)]
     pub method: MethodSet,
@@ -53,6 +70,9 @@ pub struct EvalArgs {
 /// Runs `icesight eval`. Pairs that fail are reported and skipped; the command fails only when
 /// every pair failed.
 pub fn run(args: &EvalArgs) -> Result<(), CliError> {
+    if let Some(count) = args.random {
+        return run_random(args, count);
+    }
     let stages = args.stages.iter().map(|s| parse_stage(s)).collect::<Result<Vec<_>, _>>()?;
     let icesight_config = args.config.as_deref().map(load_pipeline_config).transpose()?;
     let opts = EvalOptions { methods: args.method.0.clone(), stages, plots: args.plots.clone(), icesight_config };
@@ -73,6 +93,45 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
     }
     if !report.pairs.is_empty() && failures.len() == report.pairs.len() {
         return Err(CliError::Input(format!("all {} pair runs failed", failures.len())));
+    }
+    Ok(())
+}
+
+/// `icesight eval --measure --random N`: the table per class, the failures, or every record as
+/// JSON; progress on stderr.
+fn run_random(args: &EvalArgs, count: usize) -> Result<(), CliError> {
+    use crate::eval::{random, random_report};
+    if count == 0 {
+        return Err(CliError::Input("--random needs at least one scene".into()));
+    }
+    let opts = random::RandomOptions { count, first_seed: args.seed, preset: args.preset, dump: args.dump.clone() };
+    let t0 = std::time::Instant::now();
+    let mut done = 0;
+    let records = random::run_random(&opts, |r| {
+        done += 1;
+        let answer = if r.verdict == random::Verdict::Invalid { format!("{:?}", r.answer.reason) } else { format!("{:+.2} mm (σ {:.2})", r.error_mm, r.answer.diameter_sigma_mm) };
+        eprintln!("[{done}/{count}] seed {} {}: {:?} {answer} {:?} ({:.1} s render, {:.2} s measure)", r.seed, r.class.label(), r.answer.quality, r.verdict, r.render_s, r.measure_s);
+    })
+    .map_err(|e| CliError::Internal(e.to_string()))?;
+    let elapsed = t0.elapsed().as_secs_f64();
+    if args.json {
+        let doc = serde_json::json!({
+            "first_seed": args.seed,
+            "count": count,
+            "elapsed_s": elapsed,
+            "classes": crate::eval::random::Class::ALL.iter().map(|c| (c.label(), random_report::summarise(records.iter().filter(|r| r.class == *c)))).collect::<std::collections::BTreeMap<_, _>>(),
+            "all": random_report::summarise(&records),
+            "scenes": records,
+        });
+        let text = serde_json::to_string_pretty(&doc).map_err(|e| CliError::Internal(e.to_string()))?;
+        println!("{text}");
+    } else {
+        println!("{}", random_report::table(&records));
+        println!("{count} scenes from seed {} in {elapsed:.0} s ({:.1} s per scene)", args.seed, elapsed / count as f64);
+        let f = random_report::failures(&records, true);
+        if !f.is_empty() {
+            println!("\nwrong and invalid answers (replay: icesight synth --randomize DIR --seed N):\n{f}");
+        }
     }
     Ok(())
 }

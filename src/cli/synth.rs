@@ -8,9 +8,14 @@ use std::path::PathBuf;
 pub struct SynthArgs {
     /// Folder to write left.png, right.png, left_mask.png, calib.yml and truth.json into.
     pub out_dir: PathBuf,
-    /// Rig preset: lab (82 mm at 1.2 m, 1280×960) or field (70 mm at 6 m, 1920×1080).
-    #[arg(long, value_enum, default_value = "lab")]
-    pub preset: Preset,
+    /// Rig preset: lab (82 mm at 1.2 m, 1280×960) or field (70 mm at 6 m, 1920×1080)
+    /// [default: lab; with --randomize: drawn from the seed].
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
+    /// Draw every appearance and rig parameter from the seed (lab or field ranges, see the
+    /// README); the other scene options are then ignored.
+    #[arg(long)]
+    pub randomize: bool,
     /// Seed for pose, texture, noise and flakes.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -49,7 +54,10 @@ pub struct SynthArgs {
 impl SynthArgs {
     /// The scene configuration these arguments describe.
     pub fn config(&self) -> SceneConfig {
-        let mut c = SceneConfig::preset(self.preset, self.seed);
+        if self.randomize {
+            return SceneConfig::random(self.seed, self.preset);
+        }
+        let mut c = SceneConfig::preset(self.preset.unwrap_or(Preset::Lab), self.seed);
         c.random_pose = self.random_pose;
         c.raw = self.raw;
         c.vertical_baseline = self.vertical;
@@ -74,14 +82,15 @@ pub fn run(args: &SynthArgs) -> Result<(), super::CliError> {
     let scene = render(&cfg).map_err(|e| super::CliError::Input(e.to_string()))?;
     scene.write(&args.out_dir).map_err(|e| super::CliError::Input(e.to_string()))?;
     println!(
-        "{}: {:?} seed {} diameter {:.1} mm at {:.3} m ({}x{})",
+        "{}: {:?} seed {} diameter {:.1} mm at {:.3} m ({}x{}){}",
         args.out_dir.display(),
         cfg.preset,
         cfg.seed,
-        scene.truth.diameter_m * 1000.0,
+        scene.truth.extent_m() * 1000.0,
         scene.truth.axis_distance_m(),
         cfg.width,
-        cfg.height
+        cfg.height,
+        if args.randomize { format!(", {}", crate::synth::describe(&cfg)) } else { String::new() }
     );
     Ok(())
 }

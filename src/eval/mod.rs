@@ -4,6 +4,8 @@
 pub mod bench;
 pub mod metrics;
 pub mod plots;
+pub mod random;
+pub mod random_report;
 pub mod report;
 pub mod run;
 pub mod truth;

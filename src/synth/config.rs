@@ -1,5 +1,6 @@
 //! What a scene is made of: presets, degradations, and the random draws a seed fixes.
 
+use super::extras::{Look, Shape};
 use super::truth::Background;
 use serde::{Deserialize, Serialize};
 
@@ -75,6 +76,13 @@ pub struct SceneConfig {
     pub snow_flakes: u32,
     /// Samples per axis inside pixels the silhouette crosses (others use 2×2).
     pub edge_supersample: u32,
+    /// Appearance beyond the fields above (defaults: as before; not written when default, so
+    /// today's truth files stay as they were).
+    #[serde(default, skip_serializing_if = "Look::is_default")]
+    pub look: Look,
+    /// Geometry beyond the cylinder (defaults: a plain cylinder).
+    #[serde(default, skip_serializing_if = "Shape::is_default")]
+    pub shape: Shape,
 }
 
 impl SceneConfig {
@@ -111,6 +119,8 @@ impl SceneConfig {
             fog_density: 0.0,
             snow_flakes: 0,
             edge_supersample: 8,
+            look: Look::default(),
+            shape: Shape::default(),
         }
     }
 
@@ -133,6 +143,21 @@ impl SceneConfig {
         }
         if self.noise_sigma < 0.0 || self.blur_sigma < 0.0 || self.fog_density < 0.0 || self.edge_supersample == 0 || self.edge_supersample > 32 {
             return Err("noise, blur and fog must be ≥ 0; edge_supersample 1..32".into());
+        }
+        let (l, sh) = (&self.look, &self.shape);
+        if !(l.gamma > 0.0 && l.gamma <= 5.0) || l.jpeg_quality > 100 || l.ice_octaves == 0 || l.ice_octaves > 10 || !(l.ice_anisotropy >= 1.0) {
+            return Err("gamma must be in (0, 5], jpeg_quality 0..100, ice_octaves 1..10, ice_anisotropy ≥ 1".into());
+        }
+        if !(sh.ellipse_ratio > 0.2 && sh.ellipse_ratio <= 1.0) || !(0.0..=1.0).contains(&sh.eccentricity) || sh.strands < 6 || sh.strands > 60 || !(sh.lay_ratio >= 5.0) {
+            return Err("ellipse_ratio must be in (0.2, 1], eccentricity 0..1, strands 6..60, lay_ratio ≥ 5".into());
+        }
+        if sh.icicles_per_m < 0.0 || sh.icicles_per_m > 200.0 || !(sh.icicle_length_m > 0.0) {
+            return Err("icicles_per_m must be in 0..200 and icicle_length_m positive".into());
+        }
+        if let Some(o) = &sh.occluder {
+            if !(o.depth_m > 0.0 && o.depth_m < self.distance_m - self.diameter_m && o.diameter_m > 0.0) {
+                return Err("the occluder must lie between the camera and the conductor and have a positive diameter".into());
+            }
         }
         Ok(())
     }

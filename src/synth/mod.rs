@@ -1,14 +1,21 @@
 //! The scene generator: calibrated stereo pairs of an iced conductor with exact ground truth.
 #![forbid(unsafe_code)]
 
+mod body;
 pub mod chessboard;
 mod config;
+mod extras;
+mod place;
+mod random;
+pub use random::describe;
 mod render;
 mod texture;
 mod truth;
 mod truthfile;
 
+pub use body::{Icicle, Occluder, Section, Trees};
 pub use config::{Preset, SceneConfig};
+pub use extras::{Look, OccluderConfig, SectionKind, Shape};
 pub use texture::Rng;
 pub use truth::{Background, Correspondence, Eye, Hit, Truth};
 
@@ -83,10 +90,13 @@ pub fn geometry(cfg: &SceneConfig) -> Result<Truth, SynthError> {
         let axis = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
         r = *Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), rng.range(1.0, 2.0).to_radians()).matrix();
     }
+    if !cfg.random_pose {
+        y_off = cfg.shape.axis_offset_frac * cfg.distance_m * (h / 2.0) / f;
+    }
     let t = -(r * centre);
     let (yr, tr) = (yaw.to_radians(), tilt.to_radians());
     let axis_dir = Vector3::new(tr.cos() * yr.cos(), tr.sin(), -tr.cos() * yr.sin()).normalize();
-    Ok(Truth {
+    let mut truth = Truth {
         width: cfg.width,
         height: cfg.height,
         left,
@@ -98,7 +108,13 @@ pub fn geometry(cfg: &SceneConfig) -> Result<Truth, SynthError> {
         diameter_m: cfg.diameter_m,
         background: cfg.background,
         wall_z_m: cfg.wall_z_m,
-    })
+        section: Section::Circle,
+        icicles: Vec::new(),
+        occluders: Vec::new(),
+        trees: None,
+    };
+    place::place_extras(cfg, &mut truth);
+    Ok(truth)
 }
 
 /// The calibration matching a scene's geometry exactly.
@@ -144,8 +160,17 @@ pub fn render(cfg: &SceneConfig) -> Result<Scene, SynthError> {
         if cfg.blur_sigma > 0.0 {
             blur_linear(&mut lin, cfg.width, cfg.height, cfg.blur_sigma)?;
         }
-        let bgr = render::to_bgr8(&lin, cfg.gain, cfg.noise_sigma, &mut rng);
-        images.push(to_mat(&bgr, cfg.width, cfg.height, CV_8UC3)?);
+        let bgr = render::to_bgr8(&lin, cfg.gain, cfg.look.gamma, cfg.noise_sigma, &mut rng);
+        let mut img = to_mat(&bgr, cfg.width, cfg.height, CV_8UC3)?;
+        if cfg.look.jpeg_quality > 0 {
+            // Through the camera's JPEG encoder and back, as a compressed stream would arrive.
+            let mut bytes = Vec::new();
+            crate::image::encode_jpeg(&img, cfg.look.jpeg_quality, &mut bytes)?;
+            let mut decoded = Mat::default();
+            crate::image::decode(&bytes, crate::image::Mode::Colour, &mut decoded)?;
+            img = decoded;
+        }
+        images.push(img);
         if eye == Eye::Left {
             let m: Vec<u8> = lin.coverage.iter().map(|c| (c * 255.0).round() as u8).collect();
             mask = to_mat(&m, cfg.width, cfg.height, opencv::core::CV_8UC1)?;

@@ -2,32 +2,74 @@
 
 use super::config::SceneConfig;
 use super::texture::{fractal3, Rng};
-use super::truth::{Eye, Hit, Truth};
-use nalgebra::Vector3;
+use super::body::Part;
+use super::truth::{Background, Eye, Hit, Truth};
+use nalgebra::{Point3, Vector3};
 
-/// Linear RGB radiance of what a ray sees, each channel nominally in [0, 1], and its coverage
-/// by the conductor (1 or 0).
-fn shade(cfg: &SceneConfig, truth: &Truth, hit: &Hit, origin_dist: f64) -> ([f64; 3], f64) {
+/// Linear RGB radiance of what a unit ray from `o` along `d` sees, each channel nominally in
+/// [0, 1], and its coverage by the conductor (1 or 0).
+fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) -> ([f64; 3], f64) {
     let seed = cfg.seed;
+    let look = &cfg.look;
     let light = Vector3::from(cfg.light_dir).normalize();
+    // Today's scenes take the original path (same floating-point operations, same pixels).
+    let (hit, normal) = if truth.is_plain() {
+        let hit = truth.trace_ray(o, d);
+        let n = match hit {
+            Hit::Conductor(p) => Some(truth.normal(&p)),
+            _ => None,
+        };
+        (hit, n)
+    } else {
+        match truth.hit_foreground(o, d) {
+            Some(h) => {
+                let p = o + d * h.t;
+                (if h.part == Part::Occluder { Hit::Occluder(p) } else { Hit::Conductor(p) }, Some(h.normal))
+            }
+            None => (truth.background_hit(o, d), None),
+        }
+    };
     let (rgb, depth, cov) = match hit {
         Hit::Conductor(p) => {
-            let n = truth.normal(p);
-            let lambert = cfg.ambient + cfg.diffuse * n.dot(&light).max(0.0);
+            let n = normal.unwrap_or_else(|| truth.normal(&p));
             let f = cfg.ice_texture_scale;
-            let tex = 1.0 + cfg.ice_texture_contrast * fractal3(seed, [p.x, p.y, p.z], f, 6, 0.7);
-            let v = cfg.ice_albedo * lambert * tex;
-            ([v * 0.95, v * 0.98, v], origin_dist, 1.0)
+            let q = texture_point(truth, &p, look.ice_anisotropy);
+            let n = if look.ice_bump > 0.0 { bumped(seed, &n, q, f, look.ice_bump) } else { n };
+            let lambert = cfg.ambient + cfg.diffuse * n.dot(&light).max(0.0);
+            let tex = 1.0 + cfg.ice_texture_contrast * fractal3(seed, q, f, look.ice_octaves, look.ice_persistence);
+            let mut v = cfg.ice_albedo * lambert * tex;
+            if look.specular > 0.0 {
+                let h = (light - d).normalize();
+                v += look.specular * n.dot(&h).max(0.0).powf(look.shininess);
+            }
+            let tint = look.body_tint;
+            ([v * tint[0], v * tint[1], v * tint[2]], (p - o).norm(), 1.0)
+        }
+        Hit::Occluder(p) => {
+            let n = normal.unwrap_or_else(|| Vector3::new(0.0, 0.0, -1.0));
+            let lambert = cfg.ambient + cfg.diffuse * n.dot(&light).max(0.0);
+            let tex = 1.0 + 0.15 * fractal3(seed.wrapping_add(404), [p.x, p.y, p.z], 8.0, 4, 0.6);
+            let v = look.occluder_albedo * lambert * tex;
+            ([v * 0.97, v, v * 1.02], (p - o).norm(), 0.0)
+        }
+        Hit::Wall(p) if cfg.background == Background::Trees => {
+            let t = fractal3(seed.wrapping_add(707), [p.x, p.y, 0.0], 9.0, 4, 0.6);
+            let v = (0.16 + 0.12 * t).clamp(0.01, 1.0) * (0.5 + cfg.sky_level * 0.5);
+            ([v * 0.55, v, v * 0.4], (p - o).norm(), 0.0)
         }
         Hit::Wall(p) => {
-            let t = fractal3(seed.wrapping_add(101), [p.x, p.y, 0.0], 1.5, 7, 0.65);
+            let t = fractal3(seed.wrapping_add(101), [p.x, p.y, 0.0], look.wall_scale_per_m, 7, 0.65);
             let g = fractal3(seed.wrapping_add(202), [p.x, p.y, 0.0], 0.3, 3, 0.5);
-            let v = (0.42 + 0.38 * t).clamp(0.02, 1.0);
-            ([v * (0.85 + 0.2 * g), v * (1.0 + 0.1 * g), v * 0.8], origin_dist, 0.0)
+            let v = (look.wall_level + look.wall_contrast * t).clamp(0.02, 1.0);
+            ([v * (0.85 + 0.2 * g), v * (1.0 + 0.1 * g), v * 0.8], (p - o).norm(), 0.0)
         }
         Hit::Sky(d) => {
             let t = fractal3(seed.wrapping_add(303), [d.x * 8.0, d.y * 8.0, d.z * 8.0], 1.0, 4, 0.6);
-            let v = cfg.sky_level * (1.0 - 0.04 * d.y) * (1.0 + cfg.sky_texture * t);
+            let mut v = cfg.sky_level * (1.0 - look.sky_gradient * d.y) * (1.0 + cfg.sky_texture * t);
+            if look.clouds > 0.0 {
+                let k = look.cloud_scale;
+                v *= 1.0 + look.clouds * fractal3(seed.wrapping_add(505), [d.x * k, d.y * k, d.z * k], 1.0, 5, 0.55);
+            }
             ([v * 0.97, v * 0.99, v], f64::INFINITY, 0.0)
         }
     };
@@ -35,8 +77,31 @@ fn shade(cfg: &SceneConfig, truth: &Truth, hit: &Hit, origin_dist: f64) -> ([f64
         return (rgb, cov);
     }
     let keep = (-cfg.fog_density * depth).exp();
-    let fog = 0.88;
+    let fog = look.fog_level;
     ([rgb[0] * keep + fog * (1.0 - keep), rgb[1] * keep + fog * (1.0 - keep), rgb[2] * keep + fog * (1.0 - keep)], cov)
+}
+
+/// Where the ice texture is looked up: the surface point, stretched along the axis for streaks.
+fn texture_point(truth: &Truth, p: &Point3<f64>, anisotropy: f64) -> [f64; 3] {
+    if anisotropy == 1.0 {
+        return [p.x, p.y, p.z];
+    }
+    let a = truth.axis_dir;
+    let q = p - a * ((1.0 - 1.0 / anisotropy) * (p - truth.axis_point).dot(&a));
+    [q.x, q.y, q.z]
+}
+
+/// A normal tilted by a smooth noise vector (bumps on the ice).
+fn bumped(seed: u64, n: &Vector3<f64>, q: [f64; 3], f: f64, amount: f64) -> Vector3<f64> {
+    let b = |k: u64| fractal3(seed.wrapping_add(k), q, f * 0.5, 3, 0.5);
+    let tilt = Vector3::new(b(11), b(12), b(13));
+    let tangential = tilt - n * tilt.dot(n);
+    let m = n + tangential * (amount * 2.0);
+    if m.dot(n) > 0.05 {
+        m.normalize()
+    } else {
+        *n
+    }
 }
 
 /// One image in linear float RGB (row-major, 3 per pixel) plus the conductor coverage per pixel.
@@ -69,7 +134,11 @@ fn render_rows(cfg: &SceneConfig, truth: &Truth, eye: Eye, y0: usize, rgb: &mut 
     // crossed by the silhouette and gets the dense supersampling.
     let corner = |u: usize, v: usize| {
         let (o, d) = truth.ray(eye, u as f64 - 0.5, v as f64 - 0.5);
-        truth.hit_cylinder(&o, &d).is_some()
+        if truth.is_plain() {
+            truth.hit_cylinder(&o, &d).is_some()
+        } else {
+            truth.hit_foreground(&o, &d).is_some()
+        }
     };
     let mut above: Vec<bool> = (0..=w).map(|u| corner(u, y0)).collect();
     let mut below = vec![false; w + 1];
@@ -89,12 +158,7 @@ fn render_rows(cfg: &SceneConfig, truth: &Truth, eye: Eye, y0: usize, rgb: &mut 
                     let pu = u as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
                     let pv = v as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
                     let (o, d) = truth.ray(eye, pu, pv);
-                    let hit = truth.trace_ray(&o, &d);
-                    let dist = match hit {
-                        Hit::Conductor(p) | Hit::Wall(p) => (p - o).norm(),
-                        Hit::Sky(_) => f64::INFINITY,
-                    };
-                    let (c, k) = shade(cfg, truth, &hit, dist);
+                    let (c, k) = shade(cfg, truth, &o, &d);
                     acc[0] += c[0];
                     acc[1] += c[1];
                     acc[2] += c[2];
@@ -134,12 +198,14 @@ pub fn add_flakes(img: &mut Linear, w: usize, h: usize, count: u32, rng: &mut Rn
     }
 }
 
-/// Applies gain and sensor noise and quantises to 8-bit BGR.
-pub fn to_bgr8(img: &Linear, gain: f64, noise_sigma: f64, rng: &mut Rng) -> Vec<u8> {
+/// Applies gain, the display gamma and sensor noise and quantises to 8-bit BGR.
+pub fn to_bgr8(img: &Linear, gain: f64, gamma: f64, noise_sigma: f64, rng: &mut Rng) -> Vec<u8> {
     let mut out = vec![0u8; img.rgb.len()];
     for (px, o) in img.rgb.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
         for (c, &src) in [2usize, 1, 0].iter().enumerate() {
-            let v = px[src] as f64 * gain * 255.0 + noise_sigma * rng.normal();
+            let lin = px[src] as f64 * gain;
+            let encoded = if gamma == 1.0 { lin * 255.0 } else { lin.max(0.0).powf(1.0 / gamma) * 255.0 };
+            let v = encoded + noise_sigma * rng.normal();
             o[c] = v.round().clamp(0.0, 255.0) as u8;
         }
     }

@@ -1,5 +1,6 @@
 //! `truth.json`: the scene, the cameras and the diameter, in the schema the shared scenes use.
 
+use super::body::{Icicle, Occluder, Section, Trees};
 use super::config::SceneConfig;
 use super::truth::{Background, Truth};
 use crate::stereo::camera::Camera;
@@ -32,6 +33,15 @@ struct SceneGeometry {
     background: Background,
     #[serde(default)]
     wall_z_m: f64,
+    /// Written by the randomized generator; absent in older files and the shared renderer's.
+    #[serde(default)]
+    section: Section,
+    #[serde(default)]
+    icicles: Vec<Icicle>,
+    #[serde(default)]
+    occluders: Vec<Occluder>,
+    #[serde(default)]
+    trees: Option<Trees>,
 }
 
 #[derive(Deserialize)]
@@ -73,16 +83,33 @@ pub fn to_json(cfg: &SceneConfig, t: &Truth) -> String {
     if let Some(m) = scene.as_object_mut() {
         m.insert("axis_point".into(), serde_json::json!([t.axis_point.x, t.axis_point.y, t.axis_point.z]));
         m.insert("axis_dir".into(), serde_json::json!([t.axis_dir.x, t.axis_dir.y, t.axis_dir.z]));
+        if !t.is_plain() || t.trees.is_some() {
+            m.insert("section".into(), serde_json::to_value(t.section).unwrap_or_default());
+            m.insert("icicles".into(), serde_json::to_value(&t.icicles).unwrap_or_default());
+            m.insert("occluders".into(), serde_json::to_value(&t.occluders).unwrap_or_default());
+            m.insert("trees".into(), serde_json::to_value(t.trees).unwrap_or_default());
+        }
     }
     let cameras = Cameras { left: cam_json(&t.left, &Matrix3::identity(), &Vector3::zeros()), right: cam_json(&t.right, &t.r, &t.t) };
-    let doc = serde_json::json!({
+    let mut doc = serde_json::json!({
         "scene": scene,
         "cameras": cameras,
         "width": t.width,
         "height": t.height,
-        "diameter_mm": t.diameter_m * 1000.0,
+        "diameter_mm": t.extent_m() * 1000.0,
         "axis_distance_m": t.axis_distance_m(),
     });
+    if t.section != Section::Circle {
+        // `diameter_mm` is what a measurement of the silhouettes should give (the section's
+        // width across the view, mean of the two cameras); the shape's own numbers beside it.
+        let (l, r) = t.extents_m();
+        if let Some(m) = doc.as_object_mut() {
+            m.insert("nominal_diameter_mm".into(), (t.diameter_m * 1000.0).into());
+            m.insert("extent_left_mm".into(), (l * 1000.0).into());
+            m.insert("extent_right_mm".into(), (r * 1000.0).into());
+            m.insert("area_equivalent_diameter_mm".into(), (t.area_equivalent_diameter_m() * 1000.0).into());
+        }
+    }
     serde_json::to_string_pretty(&doc).unwrap_or_default()
 }
 
@@ -110,5 +137,9 @@ pub fn from_json(text: &str) -> Result<Truth, String> {
         diameter_m: t.scene.diameter_m,
         background: t.scene.background,
         wall_z_m: t.scene.wall_z_m,
+        section: t.scene.section,
+        icicles: t.scene.icicles,
+        occluders: t.scene.occluders,
+        trees: t.scene.trees,
     })
 }
