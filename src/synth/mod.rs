@@ -5,6 +5,8 @@ mod body;
 pub mod chessboard;
 mod config;
 mod extras;
+#[cfg(test)]
+mod geometry_tests;
 mod place;
 mod random;
 pub use random::describe;

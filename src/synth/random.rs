@@ -71,11 +71,6 @@ impl SceneConfig {
         } else {
             log_range(&mut rng, 1400.0, 5000.0)
         };
-        f = f.max(MIN_WIDTH_PX * c.distance_m / c.diameter_m).min(0.25 * f64::from(h) * c.distance_m / c.diameter_m);
-        c.focal_px = f;
-        let b = if lab { rng.range(0.05, 0.25) } else { rng.range(0.15, 0.8) };
-        let (d_lo, d_hi) = (MIN_DISPARITY_PX, 0.35 * f64::from(if c.vertical_baseline { h } else { w }));
-        c.baseline_m = b.clamp(d_lo * c.distance_m / f, (d_hi * c.distance_m / f).max(d_lo * c.distance_m / f));
 
         // Pose: yaw (the line recedes), tilt in the image, vertical offset.
         c.yaw_deg = rng.range(-20.0, 20.0);
@@ -125,6 +120,13 @@ impl SceneConfig {
                 }
             }
         }
+        // The narrowest width the section can show decides the focal length's floor.
+        let narrowest = c.diameter_m * if sh.section == SectionKind::Ellipse { sh.ellipse_ratio } else { 1.0 };
+        f = f.max(MIN_WIDTH_PX * c.distance_m / narrowest).min(0.25 * f64::from(h) * c.distance_m / c.diameter_m);
+        c.focal_px = f;
+        let b = if lab { rng.range(0.05, 0.25) } else { rng.range(0.15, 0.8) };
+        let (d_lo, d_hi) = (MIN_DISPARITY_PX, 0.35 * f64::from(if c.vertical_baseline { h } else { w }));
+        c.baseline_m = b.clamp(d_lo * c.distance_m / f, (d_hi * c.distance_m / f).max(d_lo * c.distance_m / f));
         c.ice_texture_scale = log_range(&mut rng, 20.0, 200.0);
         lk.ice_octaves = 3 + pick(&mut rng, &[1.0; 4]) as u32;
         lk.ice_persistence = rng.range(0.5, 0.75);
