@@ -17,6 +17,7 @@ mod modbus;
 mod pipeline;
 mod powerlines;
 mod props;
+mod random;
 mod soak_faults;
 mod stereo;
 mod readme;

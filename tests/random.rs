@@ -1,0 +1,84 @@
+//! The randomized evaluation (issue 14): the verdicts, a dumped scene that `measure` reads back
+//! with its exact truth, the command line's bad usage, and the hard targets on a subset.
+
+use icesight::eval::random::{run_random, verdict, RandomOptions, Verdict};
+use icesight::eval::random_report::{failures, summarise, table};
+use icesight::measure::{Measurement, Quality, Reason};
+use icesight::synth::{geometry, Preset, SceneConfig, Truth};
+use std::process::Command;
+
+fn answer(quality: Quality, sigma_mm: f64) -> Measurement {
+    let mut m = Measurement::invalid(Reason::None);
+    m.quality = quality;
+    m.diameter_sigma_mm = sigma_mm;
+    m
+}
+
+#[test]
+fn verdicts_follow_the_issue_bounds() {
+    // ok: wrong beyond max(3 mm, 3σ); degraded: wrong beyond 3σ; invalid is no number.
+    assert_eq!(verdict(&answer(Quality::Ok, 0.2), 2.9), Verdict::Right);
+    assert_eq!(verdict(&answer(Quality::Ok, 0.2), -3.1), Verdict::WrongOk);
+    assert_eq!(verdict(&answer(Quality::Ok, 1.5), 4.4), Verdict::Right);
+    assert_eq!(verdict(&answer(Quality::Ok, 1.5), 4.6), Verdict::WrongOk);
+    assert_eq!(verdict(&answer(Quality::Degraded, 0.5), 1.4), Verdict::Right);
+    assert_eq!(verdict(&answer(Quality::Degraded, 0.5), 1.6), Verdict::WrongDegraded);
+    assert_eq!(verdict(&answer(Quality::Ok, 0.5), f64::NAN), Verdict::WrongOk);
+    assert_eq!(verdict(&answer(Quality::Invalid, 0.0), f64::NAN), Verdict::Invalid);
+}
+
+#[test]
+fn a_dumped_scene_carries_its_exact_truth_and_the_record_replays() {
+    let dir = crate::common::scratch("random-dump");
+    let seed = 7;
+    let opts = RandomOptions { count: 1, first_seed: seed, preset: Some(Preset::Lab), dump: Some(dir.clone()) };
+    let records = run_random(&opts, |_| {}).expect("renders and measures");
+    let r = &records[0];
+    let truth = geometry(&SceneConfig::random(seed, Some(Preset::Lab))).expect("geometry");
+    assert_eq!(r.config, SceneConfig::random(seed, Some(Preset::Lab)), "the record's parameters replay the scene");
+    assert_eq!(r.true_diameter_mm, truth.extent_m() * 1000.0);
+    let s = summarise(&records);
+    assert_eq!(s.scenes, 1);
+    assert_eq!(s.ok + s.degraded + s.invalid, 1);
+    assert!(table(&records).contains("| lab "), "{}", table(&records));
+    let folder = dir.join(format!("seed-{seed}"));
+    if r.verdict == Verdict::Right {
+        assert!(!folder.exists(), "a right answer is not dumped");
+        assert!(failures(&records, true).is_empty());
+    } else {
+        let back = Truth::load(&folder).expect("truth.json reads back");
+        assert!((back.extent_m() - truth.extent_m()).abs() < 1e-12);
+        for f in ["left.png", "right.png", "calib.yml", "answer.json"] {
+            assert!(folder.join(f).is_file(), "{f} missing");
+        }
+    }
+}
+
+#[test]
+fn bad_random_usage_exits_2() {
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_icesight")).args(args).output().expect("runs");
+    for args in [&["eval", "--measure"][..], &["eval", "--measure", "--random", "0"], &["eval", "--random", "3"], &["eval", "--measure", "--random", "x"]] {
+        let o = run(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
+/// The hard targets of issue 14 on 12 randomized scenes (six lab, six field; about two minutes
+/// in release on this machine): no `ok` answer off by more than max(3 mm, 3σ), no `degraded`
+/// one off by more than 3σ.
+///
+/// Ignored until the lead's verification checks land (issue 14 part 2, `src/measure/`:
+/// predicted silhouettes against the edges in both images, band widths, a unique range peak,
+/// robust stations): on today's measurement it fails (see the README for the seeds and why).
+#[test]
+#[ignore = "fails on today's measurement until issue 14's verification checks land (src/measure/, the lead's work)"]
+fn randomized_subset_has_no_wrong_answers() {
+    let mut records = Vec::new();
+    for preset in [Preset::Lab, Preset::Field] {
+        let opts = RandomOptions { count: 6, first_seed: 1, preset: Some(preset), dump: None };
+        records.extend(run_random(&opts, |r| eprintln!("{:?} seed {}: {:?} err {:+.2} mm σ {:.2} {:?} [{}] {}", r.class, r.seed, r.answer.quality, r.error_mm, r.answer.diameter_sigma_mm, r.verdict, r.stage, r.summary)).expect("renders and measures"));
+    }
+    eprintln!("{}", table(&records));
+    let s = summarise(&records);
+    assert!(s.wrong_ok == 0 && s.wrong_degraded == 0, "{} wrong ok, {} wrong degraded:\n{}", s.wrong_ok, s.wrong_degraded, failures(&records, false));
+}
