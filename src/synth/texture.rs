@@ -63,6 +63,11 @@ pub fn value_noise3(seed: u64, x: f64, y: f64, z: f64) -> f64 {
     let c = |dx, dy, dz| hash3(seed, xi + dx, yi + dy, zi + dz);
     let x00 = lerp(c(0, 0, 0), c(1, 0, 0), tx);
     let x10 = lerp(c(0, 1, 0), c(1, 1, 0), tx);
+    if z == 0.0 {
+        // On a plane z = 0 (walls, trees) the z = 1 corners have weight exactly 0: the same
+        // value, bit for bit, from half the hashes.
+        return lerp(x00, x10, ty);
+    }
     let x01 = lerp(c(0, 0, 1), c(1, 0, 1), tx);
     let x11 = lerp(c(0, 1, 1), c(1, 1, 1), tx);
     lerp(lerp(x00, x10, ty), lerp(x01, x11, ty), tz)
