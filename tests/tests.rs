@@ -18,6 +18,7 @@ mod modbus;
 mod pipeline;
 mod powerlines;
 mod props;
+mod random;
 mod soak_faults;
 mod stereo;
 mod readme;

@@ -7,6 +7,8 @@ pub mod event_plot;
 pub mod event_score;
 pub mod metrics;
 pub mod plots;
+pub mod random;
+pub mod random_report;
 pub mod report;
 pub mod run;
 pub mod truth;
