@@ -35,6 +35,22 @@ pub struct MeasureArgs {
     /// Write a PNG: both rectified images side by side, matches, edges, axis and the numbers.
     #[arg(long, value_name = "OUT.png")]
     pub annotate: Option<PathBuf>,
+    /// Measure inside this window of the rectified left image only (px: x,y,width,height), as a
+    /// board's crop does: the rectification is built for the window alone (its principal points
+    /// shifted by the window's origin). For rectified input (R = I, no distortion) the window is
+    /// that of the input image. Matches and `--annotate` stay in the full image's coordinates.
+    #[arg(long, value_name = "X,Y,W,H", value_parser = parse_roi)]
+    pub roi: Option<(u32, u32, u32, u32)>,
+}
+
+/// `--roi X,Y,W,H`: four non-negative integers, a window of positive size.
+pub fn parse_roi(s: &str) -> Result<(u32, u32, u32, u32), String> {
+    let v: Vec<u32> = s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: expected X,Y,W,H in px ({e})"))?;
+    match v[..] {
+        [x, y, w, h] if w > 0 && h > 0 => Ok((x, y, w, h)),
+        [_, _, _, _] => Err(format!("{s:?}: the window's width and height must be positive")),
+        _ => Err(format!("{s:?}: expected four numbers X,Y,W,H")),
+    }
 }
 
 /// `--method`: a pipeline method or none.
@@ -89,15 +105,34 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     }
     .map_err(|e| super::CliError::Internal(e.to_string()))?
     .with_lanes(crate::device::Lanes::for_threads(-1));
-    let rect = Rectifier::new(&calib, left.cols() as u32, left.rows() as u32).ok();
+    let (w, h) = (left.cols() as u32, left.rows() as u32);
+    if let Some((x, y, rw, rh)) = args.roi {
+        if x.saturating_add(rw) > w || y.saturating_add(rh) > h {
+            return Err(input(format!("--roi {rw}x{rh} at ({x}, {y}) does not fit the {w}x{h} px image {}", args.left.display())));
+        }
+    }
+    let rect = Rectifier::with_window(&calib, w, h, args.roi).ok();
     let m = match &rect {
         Some(rect) => chain.run(rect, &left, &right, &cfg),
         None => Measurement::invalid(Reason::CalibrationMismatch),
     };
     let details = chain.details();
     if let Some(out) = &args.annotate {
-        let (rl, rr) = if rect.is_some() { chain.rectified() } else { (&left, &right) };
-        let img = crate::measure::annotate::side_by_side(rl, rr, details, &m).map_err(|e| super::CliError::Internal(e.to_string()))?;
+        let img = match (&rect, args.roi) {
+            // The full rectified frames, the window's findings drawn where they lie in them.
+            (Some(_), Some((x, y, rw, rh))) => {
+                let full = Rectifier::new(&calib, w, h).map_err(|e| input(format!("{}: {e}", args.calib.display())))?;
+                let (mut fl, mut fr) = (Mat::default(), Mat::default());
+                full.remap_pair(&left, &right, &mut fl, &mut fr).map_err(|e| super::CliError::Internal(e.to_string()))?;
+                crate::measure::annotate::side_by_side_at(&fl, &fr, details, &m, Some((x as i32, y as i32, rw as i32, rh as i32)))
+            }
+            (Some(_), None) => {
+                let (rl, rr) = chain.rectified();
+                crate::measure::annotate::side_by_side(rl, rr, details, &m)
+            }
+            (None, _) => crate::measure::annotate::side_by_side(&left, &right, details, &m),
+        }
+        .map_err(|e| super::CliError::Internal(e.to_string()))?;
         crate::image::write_png(out, &img).map_err(|e| super::CliError::Input(e.to_string()))?;
     }
     let t = chain.timings();
@@ -128,6 +163,7 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
         let mut v = serde_json::to_value(&m).map_err(|e| super::CliError::Internal(e.to_string()))?;
         if let Some(o) = v.as_object_mut() {
             o.insert("method".into(), args.method.name().into());
+            o.insert("roi".into(), serde_json::json!(args.roi.map(|r| [r.0, r.1, r.2, r.3])));
             o.insert("timings_ms".into(), timings.into());
             o.insert("matches".into(), serde_json::json!(matches));
             o.insert("texture_matches".into(), serde_json::json!(texture));

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod check;
 pub mod eval_cmd;
+pub mod locate;
 pub mod match_cmd;
 pub mod measure;
 pub mod registers;
@@ -60,6 +61,8 @@ pub enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Measure the iced conductor on one stereo pair.
     Measure(measure::MeasureArgs),
+    /// Locate the conductor in one image (no calibration): its axis and silhouettes.
+    Locate(locate::LocateArgs),
     /// Run the device loop on stored pairs (host simulation mode).
     Simulate(simulate::SimulateArgs),
     /// Run the device loop on a board's camera until SIGINT/SIGTERM.
@@ -85,6 +88,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Soak(a) => soak::run(&a),
         Command::Bench(a) => bench::run(&a),
         Command::Measure(a) => measure::run(&a),
+        Command::Locate(a) => locate::run(&a),
         Command::Calibrate(a) => calibrate::run(&a),
         Command::Match(a) => match_cmd::run(&a),
         Command::Eval(a) => eval_cmd::run(&a),

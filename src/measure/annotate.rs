@@ -35,6 +35,13 @@ fn ends(line: &Line, w: i32, h: i32, dx: i32) -> (Point, Point) {
 
 /// Draws the measurement over the rectified pair; returns the side-by-side picture.
 pub fn side_by_side(left: &Mat, right: &Mat, details: &Details, m: &Measurement) -> Result<Mat, MeasureError> {
+    side_by_side_at(left, right, details, m, None)
+}
+
+/// As [`side_by_side`] over the full rectified frames when the measurement ran in the `window`
+/// (x, y, width, height px) of them (`measure --roi`): everything found is shifted by the
+/// window's origin, and the window is outlined in both images.
+pub fn side_by_side_at(left: &Mat, right: &Mat, details: &Details, m: &Measurement, window: Option<(i32, i32, i32, i32)>) -> Result<Mat, MeasureError> {
     let (l, r) = (to_bgr(left)?, to_bgr(right)?);
     let mut pair = Vector::<Mat>::new();
     pair.push(l);
@@ -43,10 +50,14 @@ pub fn side_by_side(left: &Mat, right: &Mat, details: &Details, m: &Measurement)
     opencv::core::hconcat(&pair, &mut img)?;
     let (w, h) = (left.cols(), left.rows());
     let (green, red, yellow, cyan) = (Scalar::new(60.0, 200.0, 60.0, 0.0), Scalar::new(40.0, 40.0, 230.0, 0.0), Scalar::new(0.0, 220.0, 255.0, 0.0), Scalar::new(230.0, 200.0, 0.0, 0.0));
+    let (ox, oy) = window.map_or((0, 0), |w| (w.0, w.1));
+    let (fx, fy) = (f64::from(ox), f64::from(oy));
+    // A window line n·p = ρ is n·(p − o) = ρ in the frame: ρ grows by n·o.
+    let shift = |l: &Line| Line { theta: l.theta, rho: l.rho + l.normal().0 * fx + l.normal().1 * fy };
     let step = (details.texture.len() / MAX_MATCHES_DRAWN).max(1);
     for (i, (mt, _)) in details.texture.iter().step_by(step).enumerate() {
-        let a = Point::new(mt[0].round() as i32, mt[1].round() as i32);
-        let b = Point::new(mt[2].round() as i32 + w, mt[3].round() as i32);
+        let a = Point::new(mt[0].round() as i32 + ox, mt[1].round() as i32 + oy);
+        let b = Point::new(mt[2].round() as i32 + w + ox, mt[3].round() as i32 + oy);
         imgproc::circle(&mut img, a, 2, green, 1, LINE_AA, 0)?;
         imgproc::circle(&mut img, b, 2, green, 1, LINE_AA, 0)?;
         // A few connecting lines show the correspondence without hiding the image.
@@ -57,15 +68,20 @@ pub fn side_by_side(left: &Mat, right: &Mat, details: &Details, m: &Measurement)
     if let Some((sl, sr)) = &details.silhouettes {
         for (sil, dx) in [(sl, 0), (sr, w)] {
             for e in [&sil.a, &sil.b] {
-                let (p, q) = ends(&e.line, w, h, dx);
+                let (p, q) = ends(&shift(&e.line), w, h, dx);
                 imgproc::line(&mut img, p, q, red, 1, LINE_AA, 0)?;
             }
         }
     }
     if let Some((bl, br)) = &details.bands {
         for (band, dx) in [(bl, 0), (br, w)] {
-            let (p, q) = ends(&band.axis, w, h, dx);
+            let (p, q) = ends(&shift(&band.axis), w, h, dx);
             imgproc::line(&mut img, p, q, yellow, 1, LINE_AA, 0)?;
+        }
+    }
+    if let Some((_, _, ww, wh)) = window {
+        for dx in [0, w] {
+            imgproc::rectangle(&mut img, opencv::core::Rect::new(ox + dx, oy, ww, wh), cyan, 1, LINE_AA, 0)?;
         }
     }
     let text = [

@@ -42,8 +42,11 @@ pub const STATION_STEP_PX: f64 = 2.0;
 pub const NULL_RATE: f64 = 1.0 / 3.0;
 /// Least significance (binomial z against [`NULL_RATE`]) of a found line: 5σ.
 pub const MIN_SIGNIFICANCE: f64 = 5.0;
-/// Fewest stations inside the image for a line to be judged.
+/// Fewest stations inside the image for a line to be judged at the common spacing.
 const MIN_STATIONS: usize = 20;
+/// Fewest stations 3σ apart for the significance test: with 12, all supporting gives z = 4.9,
+/// short of [`MIN_SIGNIFICANCE`], so a line this short is never found.
+const MIN_INDEPENDENT_STATIONS: usize = 12;
 /// Reach of the crest search across the line when refining (px).
 const CREST_REACH_PX: f64 = 3.0;
 /// Step of the crest search (px).
@@ -156,9 +159,11 @@ fn wilson_lower(k: usize, n: usize) -> f64 {
 }
 
 /// The line test (see the module note) with stations every `step_px`: (supporting stations,
-/// stations, median signed contrast), or `None` with fewer than [`MIN_STATIONS`] stations.
+/// stations, median signed contrast), or `None` with fewer than [`MIN_STATIONS`] stations
+/// ([`MIN_INDEPENDENT_STATIONS`] when they are farther apart than the common spacing).
 /// `bright` is the line's polarity, `d_px` the distance to the sides.
 fn line_test(smooth: &Float, line: &Line, d_px: f64, bright: bool, step_px: f64, scratch: &mut Vec<f32>) -> Option<(usize, usize, f64)> {
+    let min_stations = if step_px > STATION_STEP_PX { MIN_INDEPENDENT_STATIONS } else { MIN_STATIONS };
     let (nx, ny) = line.normal();
     let sign = if bright { 1.0 } else { -1.0 };
     scratch.clear();
@@ -174,7 +179,7 @@ fn line_test(smooth: &Float, line: &Line, d_px: f64, bright: bool, step_px: f64,
         scratch.push(v as f32);
     }
     let n = scratch.len();
-    if n < MIN_STATIONS {
+    if n < min_stations {
         return None;
     }
     let mid = n / 2;
@@ -297,6 +302,29 @@ impl ThinLocator {
             }
         }
         Ok(best.map(|b| b.2))
+    }
+
+    /// The line test of the module note applied to a given line as a bar `width_px` wide (either
+    /// polarity, the better): (supporting fraction, z with stations 3σ apart), or `None` when the
+    /// line has too few stations in the image. For judging another locator's band by the same
+    /// rule as the thin lines.
+    pub fn judge(&mut self, grey: &Mat, line: &Line, width_px: f64) -> Result<Option<(f64, f64)>, MeasureError> {
+        if grey.typ() != opencv::core::CV_8UC1 || grey.rows() < 16 || grey.cols() < 16 {
+            return Err(MeasureError::Input("expected an 8-bit grey image of at least 16x16 px".into()));
+        }
+        let sigma = (width_px / (2.0 * 3f64.sqrt())).max(0.5);
+        grey.convert_to(&mut self.grey, CV_32F, 1.0, 0.0)?;
+        imgproc::gaussian_blur(&self.grey, &mut self.hxx, opencv::core::Size::new(0, 0), sigma, sigma, opencv::core::BORDER_DEFAULT)?;
+        let smooth = Float { data: self.hxx.data_typed::<f32>()?, w: grey.cols() as usize, h: grey.rows() as usize };
+        let mut best: Option<(f64, f64)> = None;
+        for bright in [true, false] {
+            let (Some((k, n, _)), Some((ki, ni, _))) = (line_test(&smooth, line, width_px, bright, STATION_STEP_PX, &mut self.scratch), line_test(&smooth, line, width_px, bright, (STATION_STEP_PX + 1e-9).max(3.0 * sigma), &mut self.scratch)) else { continue };
+            let (frac, z) = (k as f64 / n as f64, significance(ki, ni));
+            if best.map_or(true, |b| z > b.1) {
+                best = Some((frac, z));
+            }
+        }
+        Ok(best)
     }
 
     /// `line` fitted to the ridge's crest: at each station the strongest response of the line's
