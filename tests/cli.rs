@@ -70,3 +70,87 @@ fn measure_method_feeds_the_pipelines_matches_or_none() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("one of none, orb"));
 }
+
+/// A grey picture with one dark straight line from (0, 60) to (319, 180), 3 px wide.
+fn line_picture(path: &std::path::Path) {
+    use opencv::core::{Mat, Point, Scalar, CV_8UC1};
+    let mut m = Mat::new_rows_cols_with_default(240, 320, CV_8UC1, Scalar::all(150.0)).unwrap();
+    opencv::imgproc::rectangle(&mut m, opencv::core::Rect::new(0, 0, 120, 240), Scalar::all(110.0), -1, opencv::imgproc::LINE_8, 0).unwrap();
+    opencv::imgproc::line(&mut m, Point::new(0, 60), Point::new(319, 180), Scalar::all(40.0), 3, opencv::imgproc::LINE_8, 0).unwrap();
+    icesight::image::write_png(path, &m).unwrap();
+}
+
+#[test]
+fn locate_json_gives_the_axis_of_a_thin_line_and_the_band_of_a_conductor() {
+    let dir = crate::common::scratch("cli-locate");
+    let pic = dir.join("line.png");
+    line_picture(&pic);
+    let out = dir.join("annotated.png");
+    let o = icesight().args(["locate", "--json"]).arg(&pic).arg("--annotate").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["found"], true);
+    assert_eq!(v["kind"], "thin");
+    assert!(v["edges"].is_null());
+    let a: Vec<f64> = v["axis"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    // Both points on the drawn line (y = 60 + 120 x / 319), within 2 px.
+    for (x, y) in [(a[0], a[1]), (a[2], a[3])] {
+        assert!((y - (60.0 + 120.0 * x / 319.0)).abs() < 2.0, "{a:?}");
+    }
+    assert!(icesight::image::read(&out, icesight::image::Mode::Colour).is_ok());
+    // The lab conductor (about 90 px across): a band, its two silhouettes either side of the axis.
+    let fx = crate::common::fixtures().join("lab-1");
+    let o = icesight().args(["locate", "--json"]).arg(fx.join("left.png")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kind"], "band", "{v}");
+    let at = |l: &serde_json::Value, x: f64| {
+        let p: Vec<f64> = l.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        p[1] + (p[3] - p[1]) * (x - p[0]) / (p[2] - p[0])
+    };
+    let e = v["edges"].as_array().unwrap();
+    let (ya, y, yb) = (at(&e[0], 640.0), at(&v["axis"], 640.0), at(&e[1], 640.0));
+    assert!(ya.min(yb) < y && y < ya.max(yb) && (ya - yb).abs() > 60.0, "{v}");
+}
+
+#[test]
+fn locate_bad_input_exits_2_and_a_blank_image_is_not_found() {
+    let dir = crate::common::scratch("cli-locate-bad");
+    std::fs::write(dir.join("corrupt.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    let o = icesight().args(["locate"]).arg(dir.join("corrupt.png")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("corrupt.png"));
+    let o = icesight().args(["locate"]).arg(dir.join("missing.png")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let blank = opencv::core::Mat::new_rows_cols_with_default(120, 160, opencv::core::CV_8UC1, opencv::core::Scalar::all(90.0)).unwrap();
+    icesight::image::write_png(dir.join("blank.png"), &blank).unwrap();
+    let o = icesight().args(["locate", "--json"]).arg(dir.join("blank.png")).output().unwrap();
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!((v["found"].clone(), v["axis"].clone(), v["edges"].clone()), (serde_json::json!(false), serde_json::Value::Null, serde_json::Value::Null));
+}
+
+#[test]
+fn measure_roi_measures_inside_the_window_and_a_window_off_the_image_exits_2() {
+    let fx = crate::common::fixtures().join("lab-1");
+    let out = crate::common::scratch("cli-roi").join("annotated.png");
+    let run = |extra: &[&str]| icesight().args(["measure", "--json", "--calib"]).arg(fx.join("calib.yml")).arg(fx.join("left.png")).arg(fx.join("right.png")).args(extra).output().unwrap();
+    let o = run(&["--roi", "0,300,1280,360", "--annotate", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["quality"], "ok", "{v}");
+    assert!((v["diameter_mm"].as_f64().unwrap() - 82.0).abs() < 1.0, "{v}");
+    assert_eq!(v["roi"], serde_json::json!([0, 300, 1280, 360]));
+    // Matches in the full image's pixels: the conductor's rows lie inside the window.
+    let m = v["texture_matches"].as_array().unwrap();
+    assert!(!m.is_empty() && m.iter().all(|p| (300.0..660.0).contains(&p[1].as_f64().unwrap())));
+    // The picture is of the full frames, side by side.
+    use opencv::prelude::*;
+    let img = icesight::image::read(&out, icesight::image::Mode::Colour).unwrap();
+    assert_eq!((img.cols(), img.rows()), (2560, 960));
+    // A window that leaves the image, and one that is not four numbers.
+    for bad in ["0,300,1280,700", "0,300,1280", "a,b,c,d", "0,0,0,10"] {
+        let o = run(&["--roi", bad]);
+        assert_eq!(o.status.code(), Some(2), "--roi {bad}");
+    }
+}

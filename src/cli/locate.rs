@@ -3,7 +3,7 @@
 //! photographs.
 
 use crate::measure::locate::{Band, Hypotheses, Line, Locator};
-use crate::measure::thin::{ThinLine, ThinLocator, MIN_SIGNIFICANCE};
+use crate::measure::thin::{ThinLine, ThinLocator, MIN_SIGNIFICANCE, RIDGE_SIGMAS_PX};
 use opencv::core::{Mat, Point, Scalar};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -71,7 +71,7 @@ pub fn segment(line: &Line, w: f64, h: f64) -> Option<[f64; 4]> {
 }
 
 /// Locates the conductor in a grey image. The band locator's best band (two long parallel
-/// silhouettes) is judged by the thin locator's line test at the band's own width and kept when
+/// silhouettes), when wider than the thin locator's widest bar, is judged by the thin locator's line test at the band's own width and kept when
 /// it is significant and holds along its length at least as well as the best thin line;
 /// otherwise the thin line, if any.
 pub fn locate(grey: &Mat, locate_width_px: i32) -> Result<Option<Located>, crate::measure::MeasureError> {
@@ -79,13 +79,16 @@ pub fn locate(grey: &Mat, locate_width_px: i32) -> Result<Option<Located>, crate
     let line = thin.locate(grey)?;
     let mut bands = Hypotheses::new();
     let band = match Locator::default().locate(grey, locate_width_px, &mut bands) {
-        Ok(()) => bands.first().copied(),
+        Ok(()) => {
+            bands.first().copied()
+        }
         Err(crate::measure::MeasureError::ConductorNotFound) => None,
         Err(e) => return Err(e),
     };
-    if let Some(b) = band {
-        let judged = thin.judge(grey, &b.axis, 2.0 * b.half_width_px)?;
-        if let Some((frac, z)) = judged {
+    // A band no wider than the thin locator's widest bar is one of its lines: its scales cover it.
+    let widest_thin_px = 2.0 * 3f64.sqrt() * RIDGE_SIGMAS_PX[RIDGE_SIGMAS_PX.len() - 1];
+    if let Some(b) = band.filter(|b| 2.0 * b.half_width_px > widest_thin_px) {
+        if let Some((frac, z)) = thin.judge(grey, &b.axis, 2.0 * b.half_width_px)? {
             if z >= MIN_SIGNIFICANCE && line.map_or(true, |t| frac >= t.consistency) {
                 return Ok(Some(Located::Band(b)));
             }
