@@ -154,3 +154,23 @@ fn measure_roi_measures_inside_the_window_and_a_window_off_the_image_exits_2() {
         assert_eq!(o.status.code(), Some(2), "--roi {bad}");
     }
 }
+
+/// Issue 14's real-photograph target: Middlebury 2014 `Pipes` (quarter size), the long horizontal
+/// pipe in the window x 160–520, y 320–420 of im0.png, D = 126.9 mm at 4.22 m (a cylinder fitted
+/// to the structured-light disparities); measured through `measure --roi` with the scene's own
+/// calibration (`calib/middlebury-pipes`). Not met yet (2026-12-17: 12.2 mm `degraded`): the band
+/// locator pairs the top silhouette with a shading line, and the texture range is 9 px short.
+#[test]
+#[ignore = "issue 14 target not met yet: see the comment"]
+fn middlebury_pipes_pipe_measures_within_2_percent_through_roi() {
+    let Some(data) = crate::common::shared_data("middlebury_pipes_pipe_measures_within_2_percent_through_roi") else { return };
+    let dir = data.join("middlebury").join("Pipes");
+    let calib = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calib").join("middlebury-pipes").join("calib.yml");
+    let o = icesight().args(["measure", "--json", "--method", "none", "--roi", "160,320,360,100", "--calib"]).arg(&calib).arg(dir.join("im0.png")).arg(dir.join("im1.png")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let d = v["diameter_mm"].as_f64().unwrap_or(f64::NAN);
+    eprintln!("Pipes: {d:.1} mm ({}, {}), distance {} m; truth 126.9 mm at 4.22 m", v["quality"], v["reason"], v["distance_m"]);
+    assert_eq!(v["quality"], "ok", "{v}");
+    assert!((d - 126.9).abs() <= 0.02 * 126.9, "{d} mm");
+}
