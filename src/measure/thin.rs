@@ -152,6 +152,10 @@ fn significance(k: usize, n: usize) -> f64 {
     (k as f64 - n as f64 * NULL_RATE) / (n as f64 * NULL_RATE * (1.0 - NULL_RATE)).sqrt()
 }
 
+/// How a line ranks: (Wilson bound of its supporting fraction, one station's share of it, signed
+/// contrast).
+type RankKey = (f64, f64, f64);
+
 /// Wilson's lower bound (2σ) of the fraction `k` of `n`.
 fn wilson_lower(k: usize, n: usize) -> f64 {
     let (f, n, z2) = (k as f64 / n as f64, n as f64, 4.0);
@@ -286,7 +290,7 @@ impl ThinLocator {
             // Hough's line stands in for its refinement only when it tests better by more than
             // a station (at a scale finer than the bar, the crest lies inside one edge of it);
             // otherwise the refinement, Hough's line being a guess on a 0.5° grid.
-            let mut pick: Option<((f64, f64, f64), usize, usize, Line)> = None;
+            let mut pick: Option<(RankKey, usize, usize, Line)> = None;
             for line in [refined, found] {
                 let Some((k, n, contrast)) = line_test(&smooth, &line, d_px, bright, STATION_STEP_PX, &mut self.scratch) else { continue };
                 let key = (wilson_lower(k, n), 1.0 / n as f64, contrast);
