@@ -12,6 +12,7 @@ mod cross;
 mod device;
 mod eval;
 mod fuzz_regressions;
+mod image;
 mod measure;
 mod modbus;
 mod pipeline;

@@ -5,7 +5,7 @@
 #                           and the Python + OpenCV paper chain's packages (benches/paper_chain.py)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-pkgs=(libopencv-dev libpng-dev libturbojpeg0-dev clang libclang-dev pkg-config linux-libc-dev)
+pkgs=(libopencv-dev cmake nasm clang libclang-dev pkg-config linux-libc-dev)
 if [ "${1:-}" = "--test" ]; then pkgs+=(mbpoll socat python3-venv); fi
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done

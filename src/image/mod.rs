@@ -1,13 +1,14 @@
-//! Image files in and out: PNG through libpng's simplified API, JPEG through TurboJPEG, decoded
-//! straight into a reused `Mat` (what `opencv::imgcodecs` did, without the 140 libraries it loads).
+//! Image files in and out: PNG through the `png` crate (pure Rust), JPEG through libjpeg-turbo
+//! (the `turbojpeg` crate), decoded straight into a reused `Mat` (what `opencv::imgcodecs` did,
+//! without the 140 libraries it loads). No `unsafe` here: both crates' interfaces are safe.
 //!
 //! Decoding matches imgcodecs' `IMREAD_COLOR` / `IMREAD_GRAYSCALE` for what this project reads
-//! (same libraries, same conversions): [`Mode::Colour`] gives 8-bit BGR whatever the file holds
-//! (grey replicated, alpha dropped, palette expanded, 16 bits scaled to 8), [`Mode::Grey`] 8-bit
-//! single-channel (colour weighted 0.299/0.587/0.114 as imgcodecs asks libpng, JPEG's own luma).
-//! Not carried over: EXIF orientation (imgcodecs rotates such JPEGs; cameras here write none),
-//! CMYK JPEGs (an error here), and gAMA chunks far from sRGB, which libpng's simplified API honours
-//! where imgcodecs ignored them.
+//! (tested pixel for pixel against OpenCV's Python `cv2` on the shared images): [`Mode::Colour`]
+//! gives 8-bit BGR whatever the file holds (grey replicated, alpha dropped, palette expanded, 16
+//! bits cut to their high byte), [`Mode::Grey`] 8-bit single-channel (colour weighted
+//! 0.299/0.587/0.114 as imgcodecs asks libpng, JPEG's own luma). Not carried over: EXIF
+//! orientation (imgcodecs rotates such JPEGs; cameras here write none) and CMYK JPEGs (an error).
+#![forbid(unsafe_code)]
 
 mod jpeg;
 mod png;
@@ -32,12 +33,12 @@ pub enum Mode {
     Grey,
 }
 
-/// PNG encoder effort. libpng's simplified writer offers just these two.
+/// PNG encoder effort.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PngCompression {
-    /// No row filters, zlib level 3: for files a person looks at once (`PNG_IMAGE_FLAG_FAST`).
+    /// The png crate's `Fast` (its own PNG-tuned deflate): for files a person looks at once.
     Fast,
-    /// Adaptive row filters, zlib's default level 6: for files kept and read again.
+    /// The png crate's `Balanced` (adaptive row filters, zlib-like level): for files kept and read again.
     Small,
 }
 
@@ -123,18 +124,16 @@ fn check_size(width: u64, height: u64) -> Result<(), ImageError> {
     Ok(())
 }
 
-/// Makes `out` `width`×`height` of `typ`, reallocating only when it is not that already; returns
-/// its row stride (bytes). `out` may be a view: its own stride is used.
-fn prepare(out: &mut Mat, width: u32, height: u32, typ: i32) -> Result<usize, ImageError> {
+/// Makes `out` a continuous `width`×`height` Mat of `typ`, reallocating it (zeroed) only when it
+/// is not that already, and returns its pixels.
+fn prepare(out: &mut Mat, width: u32, height: u32, typ: i32) -> Result<&mut [u8], ImageError> {
     check_size(u64::from(width), u64::from(height))?;
+    // check_size bounds both sides by MAX_SIDE_PX (2^15): they fit in i32.
     let (w, h) = (width as i32, height as i32);
-    if out.cols() != w || out.rows() != h || out.typ() != typ || out.dims() != 2 {
-        // SAFETY: `create` leaves the pixels uninitialised; they are zeroed on the next line,
-        // before anything reads them (a decoder that stops early leaves zeros, not garbage).
-        unsafe { out.create_rows_cols(h, w, typ)? };
-        out.set_to(&opencv::core::Scalar::all(0.0), &opencv::core::no_array())?;
+    if out.cols() != w || out.rows() != h || out.typ() != typ || out.dims() != 2 || !out.is_continuous() {
+        *out = Mat::new_rows_cols_with_default(h, w, typ, opencv::core::Scalar::all(0.0))?;
     }
-    Ok(out.mat_step().first().copied().unwrap_or(0))
+    Ok(out.data_bytes_mut()?)
 }
 
 /// Width and height (px) from a PNG or JPEG header, without decoding.
@@ -193,8 +192,9 @@ pub fn write_png(path: impl AsRef<Path>, img: &Mat) -> Result<(), ImageError> {
     std::fs::write(path, &bytes).map_err(|source| ImageError::Io { path: path.to_path_buf(), source })
 }
 
-/// Width, height (px) and row stride (bytes) of an 8-bit `Mat` whose channel count is `allowed`.
-fn check_encodable(img: &Mat, format: &'static str, allowed: &[i32]) -> Result<(u32, u32, usize), ImageError> {
+/// Width, height (px) and the pixels (rows packed) of an 8-bit `Mat` whose channel count is
+/// `allowed`; a view is copied to make its rows contiguous.
+fn check_encodable<'a>(img: &'a Mat, format: &'static str, allowed: &[i32]) -> Result<(u32, u32, std::borrow::Cow<'a, [u8]>), ImageError> {
     let bad = |m: String| ImageError::Encode { format, message: m };
     if img.dims() != 2 || img.empty() {
         return Err(bad(format!("empty or not 2-D ({}x{})", img.cols(), img.rows())));
@@ -204,7 +204,8 @@ fn check_encodable(img: &Mat, format: &'static str, allowed: &[i32]) -> Result<(
     }
     let (w, h) = (img.cols() as u32, img.rows() as u32);
     check_size(u64::from(w), u64::from(h))?;
-    Ok((w, h, img.mat_step().first().copied().unwrap_or(0)))
+    let pixels = if img.is_continuous() { std::borrow::Cow::Borrowed(img.data_bytes()?) } else { std::borrow::Cow::Owned(img.try_clone()?.data_bytes()?.to_vec()) };
+    Ok((w, h, pixels))
 }
 
 #[cfg(test)]

@@ -1,241 +1,185 @@
-//! PNG through libpng 1.6's simplified API (`png_image_*`): errors come back in the struct, so no
-//! `setjmp` crosses into Rust; libpng allocates on the C heap only.
+//! PNG through the `png` crate (image-rs, pure Rust), delivering the samples imgcodecs had libpng
+//! deliver for `IMREAD_COLOR` / `IMREAD_GRAYSCALE`: palette and 1/2/4-bit grey expanded, 16 bits
+//! cut to their high byte (`png_set_strip_16`), alpha dropped (never composited), colour → grey
+//! with libpng's truncating weights, no gamma step.
+#![forbid(unsafe_code)]
 
 use super::{check_encodable, check_size, prepare, ImageError, Mode, PngCompression};
-use opencv::core::{Mat, CV_16UC1, CV_16UC3, CV_8U, CV_8UC1, CV_8UC2, CV_8UC3, CV_8UC4};
-use opencv::imgproc;
+use opencv::core::{Mat, CV_8UC1, CV_8UC3};
 use opencv::prelude::*;
-use std::ffi::{c_char, c_int, c_void, CStr};
+use png::{BitDepth, ColorType, Transformations};
+use std::io::{Cursor, Write};
 
-const PNG_IMAGE_VERSION: u32 = 1;
-const FORMAT_FLAG_ALPHA: u32 = 0x01;
-const FORMAT_FLAG_COLOR: u32 = 0x02;
-const FORMAT_FLAG_LINEAR: u32 = 0x04;
-const FORMAT_FLAG_BGR: u32 = 0x10;
-const FORMAT_GRAY: u32 = 0;
-const FORMAT_GA: u32 = FORMAT_FLAG_ALPHA;
-const FORMAT_BGR: u32 = FORMAT_FLAG_COLOR | FORMAT_FLAG_BGR;
-const FORMAT_BGRA: u32 = FORMAT_BGR | FORMAT_FLAG_ALPHA;
-const IMAGE_FLAG_FAST: u32 = 0x02;
-const IMAGE_FLAG_16BIT_SRGB: u32 = 0x04;
+/// Most the decoder may hold for ancillary chunks (text, ICC profile; bytes): a file can claim
+/// any chunk length, and the pixels themselves are bounded by `MAX_PIXELS` before any is read.
+const CHUNK_LIMIT_BYTES: usize = 16 << 20;
 
-/// `png_image` of png.h (libpng 1.6, `PNG_IMAGE_VERSION` 1).
-#[repr(C)]
-struct PngImage {
-    opaque: *mut c_void,
-    version: u32,
-    width: u32,
-    height: u32,
-    format: u32,
-    flags: u32,
-    colormap_entries: u32,
-    warning_or_error: u32,
-    message: [c_char; 64],
+fn corrupt(e: &png::DecodingError) -> ImageError {
+    ImageError::Corrupt { format: "PNG", message: e.to_string() }
 }
 
-#[link(name = "png16")]
-extern "C" {
-    fn png_image_begin_read_from_memory(image: *mut PngImage, memory: *const c_void, size: usize) -> c_int;
-    fn png_image_finish_read(image: *mut PngImage, background: *const c_void, buffer: *mut c_void, row_stride: i32, colormap: *mut c_void) -> c_int;
-    fn png_image_free(image: *mut PngImage);
-    fn png_image_write_to_memory(image: *mut PngImage, memory: *mut c_void, memory_bytes: *mut usize, convert_to_8_bit: c_int, buffer: *const c_void, row_stride: i32, colormap: *const c_void) -> c_int;
-}
-
-/// A `png_image` that frees what libpng holds when dropped.
-struct Image(PngImage);
-
-impl Image {
-    fn new() -> Image {
-        Image(PngImage { opaque: std::ptr::null_mut(), version: PNG_IMAGE_VERSION, width: 0, height: 0, format: 0, flags: 0, colormap_entries: 0, warning_or_error: 0, message: [0; 64] })
-    }
-
-    /// libpng's message after a failed call, or `fallback` when it left none.
-    fn message(&self, fallback: &str) -> String {
-        // SAFETY: `message` is a plain array inside the struct; libpng writes a NUL-terminated
-        // string into it, and the cast only reinterprets `c_char` as `u8` of the same size.
-        let bytes: &[u8; 64] = unsafe { &*(&self.0.message as *const [c_char; 64] as *const [u8; 64]) };
-        let text = CStr::from_bytes_until_nul(bytes).map(|c| c.to_string_lossy().into_owned()).unwrap_or_default();
-        if text.is_empty() {
-            fallback.to_string()
-        } else {
-            text
-        }
-    }
-
-    fn corrupt(&self, fallback: &str) -> ImageError {
-        ImageError::Corrupt { format: "PNG", message: self.message(fallback) }
-    }
-
-    /// Reads the header of `bytes`; the image then borrows `bytes` until it is finished or dropped.
-    fn begin<'a>(bytes: &'a [u8]) -> Result<Reader<'a>, ImageError> {
-        let mut img = Image::new();
-        // SAFETY: `img` is initialised as png.h asks (version set, opaque NULL); libpng reads
-        // at most `bytes.len()` bytes from `bytes`, which `Reader` borrows for as long as libpng
-        // may read them (until `finish` or drop).
-        let ok = unsafe { png_image_begin_read_from_memory(&mut img.0, bytes.as_ptr().cast(), bytes.len()) };
-        if ok == 0 {
-            return Err(img.corrupt("bad header"));
-        }
-        check_size(u64::from(img.0.width), u64::from(img.0.height))?;
-        Ok(Reader { img, _bytes: std::marker::PhantomData })
-    }
-}
-
-impl Drop for Image {
-    fn drop(&mut self) {
-        // SAFETY: the struct was initialised by `Image::new`; png_image_free accepts a NULL or a
-        // live `opaque` and sets it to NULL.
-        unsafe { png_image_free(&mut self.0) };
-    }
-}
-
-/// An image whose header has been read, borrowing the file's bytes.
-struct Reader<'a> {
-    img: Image,
-    _bytes: std::marker::PhantomData<&'a [u8]>,
-}
-
-impl Reader<'_> {
-    /// Decodes into `out` as `format` (`typ` the matching Mat type), reusing `out` when it fits.
-    fn finish(mut self, format: u32, typ: i32, out: &mut Mat) -> Result<(), ImageError> {
-        let (w, h) = (self.img.0.width, self.img.0.height);
-        let stride_bytes = prepare(out, w, h, typ)?;
-        let component = if format & FORMAT_FLAG_LINEAR != 0 { 2 } else { 1 };
-        let stride = i32::try_from(stride_bytes / component).map_err(|_| ImageError::BadSize { width: w.into(), height: h.into() })?;
-        self.img.0.format = format;
-        // SAFETY: `out` is a `h`×`w` Mat of `typ` (channels and component size of `format`), with
-        // `stride` components between rows, so libpng's `h` rows of `w` pixels fit in its buffer;
-        // the header's bytes are still borrowed by `self`.
-        let ok = unsafe { png_image_finish_read(&mut self.img.0, std::ptr::null(), out.data_mut().cast(), stride, std::ptr::null_mut()) };
-        if ok == 0 {
-            return Err(self.img.corrupt("decode failed"));
-        }
-        Ok(())
-    }
+fn decoder(bytes: &[u8]) -> png::Decoder<Cursor<&[u8]>> {
+    png::Decoder::new_with_limits(Cursor::new(bytes), png::Limits { bytes: CHUNK_LIMIT_BYTES })
 }
 
 /// Width and height (px) in the header.
 pub(super) fn dimensions(bytes: &[u8]) -> Result<(u32, u32), ImageError> {
-    let r = Image::begin(bytes)?;
-    Ok((r.img.0.width, r.img.0.height))
+    let mut d = decoder(bytes);
+    let info = d.read_header_info().map_err(|e| corrupt(&e))?;
+    check_size(u64::from(info.width), u64::from(info.height))?;
+    Ok((info.width, info.height))
 }
 
-/// Decodes as imgcodecs' `IMREAD_COLOR` / `IMREAD_GRAYSCALE` did with the same libpng: alpha
-/// stripped (never composited), 16 bits cut to their high byte, colour → grey with libpng's
-/// truncating 0.299/0.587 weights. The common files (8-bit grey or RGB, no alpha) go straight
-/// into `out`; the rest through one temporary.
+/// Decodes into `out` (8-bit BGR or grey as `mode` asks), reused when it fits. Rows are
+/// converted one at a time straight into `out` (interlaced files through one full-size buffer).
+/// The header is checked against the size limits before the decoder allocates anything for rows.
 pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), ImageError> {
-    let mut r = Image::begin(bytes)?;
-    let file = r.img.0.format;
-    let (colour, alpha, wide) = (file & FORMAT_FLAG_COLOR != 0, file & FORMAT_FLAG_ALPHA != 0, file & FORMAT_FLAG_LINEAR != 0);
-    if wide && !alpha {
-        // 16-bit, no alpha: read the samples as they are (linear in, linear out: no gamma step)
-        // and keep the high byte, as `png_set_strip_16` did.
-        let mut wide16 = Mat::default();
-        let (f, t) = if colour { (FORMAT_BGR | FORMAT_FLAG_LINEAR, CV_16UC3) } else { (FORMAT_GRAY | FORMAT_FLAG_LINEAR, CV_16UC1) };
-        r.finish(f, t, &mut wide16)?;
-        let mut narrow = Mat::default();
-        // v/256 - 0.498 rounds to floor(v/256) for every 16-bit v: the high byte.
-        wide16.convert_to(&mut narrow, CV_8U, 1.0 / 256.0, -0.498)?;
-        return from_8bit(&narrow, colour, mode, out);
-    }
-    // 16-bit with alpha (rare): libpng scales to 8 bits (rounding, within one level of the high
-    // byte), the samples taken as sRGB. Alpha is always requested when the file has it: asked for
-    // a format without alpha, libpng would composite onto black.
-    r.img.0.flags |= IMAGE_FLAG_16BIT_SRGB;
-    match (mode, colour, alpha) {
-        (Mode::Colour, _, false) => r.finish(FORMAT_BGR, CV_8UC3, out),
-        (Mode::Grey, false, false) => r.finish(FORMAT_GRAY, CV_8UC1, out),
-        (Mode::Colour, _, true) => {
-            let mut bgra = Mat::default();
-            r.finish(FORMAT_BGRA, CV_8UC4, &mut bgra)?;
-            imgproc::cvt_color(&bgra, out, imgproc::COLOR_BGRA2BGR, 0)?;
-            Ok(())
-        }
-        (Mode::Grey, false, true) => {
-            let mut ga = Mat::default();
-            r.finish(FORMAT_GA, CV_8UC2, &mut ga)?;
-            opencv::core::extract_channel(&ga, out, 0)?;
-            Ok(())
-        }
-        (Mode::Grey, true, false) => {
-            let mut bgr = Mat::default();
-            r.finish(FORMAT_BGR, CV_8UC3, &mut bgr)?;
-            grey_like_libpng(&bgr, out)
-        }
-        (Mode::Grey, true, true) => {
-            let (mut bgra, mut bgr) = (Mat::default(), Mat::default());
-            r.finish(FORMAT_BGRA, CV_8UC4, &mut bgra)?;
-            imgproc::cvt_color(&bgra, &mut bgr, imgproc::COLOR_BGRA2BGR, 0)?;
-            grey_like_libpng(&bgr, out)
-        }
-    }
-}
-
-/// `img` (8-bit grey or BGR, continuous) as `mode` into `out`.
-fn from_8bit(img: &Mat, colour: bool, mode: Mode, out: &mut Mat) -> Result<(), ImageError> {
-    match (mode, colour) {
-        (Mode::Colour, true) | (Mode::Grey, false) => img.copy_to(out)?,
-        (Mode::Colour, false) => imgproc::cvt_color(img, out, imgproc::COLOR_GRAY2BGR, 0)?,
-        (Mode::Grey, true) => grey_like_libpng(img, out)?,
-    }
-    Ok(())
-}
-
-/// Grey from BGR as imgcodecs had libpng do it (`png_set_rgb_to_gray(.., 0.299, 0.587)`, no
-/// gamma): weights 9797/19234/3737 of 32768, truncated; a grey pixel stays exactly itself.
-fn grey_like_libpng(bgr: &Mat, out: &mut Mat) -> Result<(), ImageError> {
-    const RC: u32 = 9797;
-    const GC: u32 = 19234;
-    const BC: u32 = 32768 - RC - GC;
-    let (w, h) = (bgr.cols(), bgr.rows());
-    prepare(out, w as u32, h as u32, CV_8UC1)?;
-    for y in 0..h {
-        let src = bgr.at_row::<opencv::core::Vec3b>(y)?;
-        let dst = out.at_row_mut::<u8>(y)?;
-        for (d, p) in dst.iter_mut().zip(src) {
-            let (b, g, r) = (u32::from(p[0]), u32::from(p[1]), u32::from(p[2]));
-            *d = if r == g && r == b { p[2] } else { ((RC * r + GC * g + BC * b) >> 15) as u8 };
-        }
-    }
-    Ok(())
-}
-
-/// Encodes an 8-bit grey, BGR or BGRA `img` into `out`.
-pub(super) fn encode(img: &Mat, compression: PngCompression, out: &mut Vec<u8>) -> Result<(), ImageError> {
-    let (w, h, stride) = check_encodable(img, "PNG", &[1, 3, 4])?;
-    let format = match img.typ() {
-        CV_8UC1 => FORMAT_GRAY,
-        CV_8UC3 => FORMAT_BGR,
-        _ => FORMAT_BGRA,
+    let mut d = decoder(bytes);
+    let info = d.read_header_info().map_err(|e| corrupt(&e))?;
+    let (w, h, interlaced) = (info.width, info.height, info.interlaced);
+    check_size(u64::from(w), u64::from(h))?;
+    // 16-bit colour read as grey: libpng weighs the 16-bit samples, then strips (below).
+    let wide_grey = mode == Mode::Grey && info.bit_depth == BitDepth::Sixteen && matches!(info.color_type, ColorType::Rgb | ColorType::Rgba);
+    d.set_transformations(if wide_grey { Transformations::EXPAND } else { Transformations::EXPAND | Transformations::STRIP_16 });
+    let mut r = d.read_info().map_err(|e| corrupt(&e))?;
+    let colour = match r.output_color_type() {
+        (c @ (ColorType::Grayscale | ColorType::GrayscaleAlpha | ColorType::Rgb | ColorType::Rgba), BitDepth::Eight) => Samples::Narrow(c),
+        (c @ (ColorType::Rgb | ColorType::Rgba), BitDepth::Sixteen) if wide_grey => Samples::WideColour(c),
+        (c, b) => return Err(ImageError::Corrupt { format: "PNG", message: format!("unexpected decoded samples {c:?} {b:?}") }),
     };
-    let stride = i32::try_from(stride).map_err(|_| ImageError::BadSize { width: w.into(), height: h.into() })?;
-    // Room for the stored (filtered) rows plus zlib's and the chunks' overhead: one pass nearly
-    // always; if not, libpng says how much it needs and the second pass fits.
-    let raw = h as usize * (w as usize * img.channels() as usize + 1);
-    let mut want = out.capacity().max(raw + raw / 512 + 4096);
-    for _ in 0..2 {
-        out.clear();
-        out.resize(want, 0);
-        let mut image = Image::new();
-        image.0.width = w;
-        image.0.height = h;
-        image.0.format = format;
-        image.0.flags = if compression == PngCompression::Fast { IMAGE_FLAG_FAST } else { 0 };
-        let mut size = out.len();
-        // SAFETY: `img` is an 8-bit Mat of `h` rows `stride` bytes apart holding `w` pixels of
-        // `format`'s channels; `out` has `size` writable bytes, and libpng writes at most that.
-        let ok = unsafe { png_image_write_to_memory(&mut image.0, out.as_mut_ptr().cast(), &mut size, 0, img.data().cast(), stride, std::ptr::null()) };
-        if ok != 0 {
-            out.truncate(size);
-            return Ok(());
+    let (typ, channels) = match mode {
+        Mode::Colour => (CV_8UC3, 3),
+        Mode::Grey => (CV_8UC1, 1),
+    };
+    let pixels = prepare(out, w, h, typ)?;
+    let row_len = w as usize * channels;
+    let short = || ImageError::Corrupt { format: "PNG", message: "fewer rows than the header says".into() };
+    if interlaced {
+        let size = r.output_buffer_size().ok_or_else(short)?;
+        let mut all = vec![0u8; size];
+        let frame = r.next_frame(&mut all).map_err(|e| corrupt(&e))?;
+        for (src, dst) in all.chunks_exact(frame.line_size).zip(pixels.chunks_exact_mut(row_len)) {
+            convert(src, colour, mode, dst);
         }
-        if size <= want {
-            out.clear();
-            return Err(ImageError::Encode { format: "PNG", message: image.message("write failed") });
+    } else {
+        for dst in pixels.chunks_exact_mut(row_len) {
+            let row = r.next_row().map_err(|e| corrupt(&e))?.ok_or_else(short)?;
+            convert(row.data(), colour, mode, dst);
         }
-        want = size;
     }
+    // The rest of the stream (the end of the zlib data, IEND) as libpng's `png_read_end` checked it.
+    r.finish().map_err(|e| corrupt(&e))
+}
+
+/// The decoded samples of a row.
+#[derive(Debug, Clone, Copy)]
+enum Samples {
+    /// 8 bits each, of this colour type.
+    Narrow(ColorType),
+    /// 16 bits each (big-endian), RGB or RGBA, to be read as grey.
+    WideColour(ColorType),
+}
+
+/// One decoded row as `mode` into `dst` (3 or 1 bytes a pixel).
+fn convert(src: &[u8], samples: Samples, mode: Mode, dst: &mut [u8]) {
+    let colour = match samples {
+        Samples::Narrow(c) => c,
+        Samples::WideColour(c) => {
+            // libpng's `png_do_rgb_to_gray` on 16-bit samples without gamma: rounded, then the
+            // high byte kept by `png_set_strip_16`.
+            for (d, s) in dst.iter_mut().zip(src.chunks_exact(2 * c.samples())) {
+                let v = |i: usize| u32::from(u16::from_be_bytes([s[2 * i], s[2 * i + 1]]));
+                let grey16 = (RC * v(0) + GC * v(1) + BC * v(2) + 16384) >> 15;
+                *d = (grey16 >> 8) as u8;
+            }
+            return;
+        }
+    };
+    let px = src.chunks_exact(colour.samples());
+    match (mode, colour) {
+        (Mode::Colour, ColorType::Grayscale | ColorType::GrayscaleAlpha) => {
+            for (d, s) in dst.chunks_exact_mut(3).zip(px) {
+                d.fill(s[0]);
+            }
+        }
+        (Mode::Colour, _) => {
+            for (d, s) in dst.chunks_exact_mut(3).zip(px) {
+                d.copy_from_slice(&[s[2], s[1], s[0]]);
+            }
+        }
+        (Mode::Grey, ColorType::Grayscale | ColorType::GrayscaleAlpha) => {
+            for (d, s) in dst.iter_mut().zip(px) {
+                *d = s[0];
+            }
+        }
+        (Mode::Grey, _) => {
+            for (d, s) in dst.iter_mut().zip(px) {
+                *d = grey_like_libpng(s[0], s[1], s[2]);
+            }
+        }
+    }
+}
+
+/// libpng's grey weights of R, G and B (of 32768) for `png_set_rgb_to_gray(.., 0.299, 0.587)`,
+/// as imgcodecs asks: 0.299 and 0.587 of 32768 truncated, blue the rest.
+const RC: u32 = 9797;
+const GC: u32 = 19234;
+const BC: u32 = 32768 - RC - GC;
+
+/// Grey from 8-bit RGB as libpng computes it without gamma: truncated; a grey pixel stays
+/// exactly itself.
+fn grey_like_libpng(r: u8, g: u8, b: u8) -> u8 {
+    if r == g && r == b {
+        return r;
+    }
+    ((RC * u32::from(r) + GC * u32::from(g) + BC * u32::from(b)) >> 15) as u8
+}
+
+/// Encodes an 8-bit grey, BGR or BGRA `img` into `out` (cleared first; its capacity is reused).
+pub(super) fn encode(img: &Mat, compression: PngCompression, out: &mut Vec<u8>) -> Result<(), ImageError> {
+    let (w, h, pixels) = check_encodable(img, "PNG", &[1, 3, 4])?;
+    let channels = match img.typ() {
+        CV_8UC1 => 1,
+        CV_8UC3 => 3,
+        _ => 4,
+    };
+    let bad = |m: String| ImageError::Encode { format: "PNG", message: m };
     out.clear();
-    Err(ImageError::Encode { format: "PNG", message: "output larger than libpng's own estimate".into() })
+    let r = write(out, w, h, channels, compression, &pixels).map_err(|e| bad(e.to_string()));
+    if r.is_err() {
+        out.clear();
+    }
+    r
+}
+
+fn write(out: &mut Vec<u8>, w: u32, h: u32, channels: usize, compression: PngCompression, pixels: &[u8]) -> Result<(), png::EncodingError> {
+    let mut enc = png::Encoder::new(&mut *out, w, h);
+    enc.set_color(match channels {
+        1 => ColorType::Grayscale,
+        3 => ColorType::Rgb,
+        _ => ColorType::Rgba,
+    });
+    enc.set_depth(BitDepth::Eight);
+    enc.set_compression(match compression {
+        PngCompression::Fast => png::Compression::Fast,
+        PngCompression::Small => png::Compression::Balanced,
+    });
+    let mut writer = enc.write_header()?;
+    if channels == 1 {
+        return writer.write_image_data(pixels);
+    }
+    // BGR(A) rows turned into RGB(A) one at a time.
+    let row_len = w as usize * channels;
+    let mut stream = writer.stream_writer()?;
+    let mut row = vec![0u8; row_len];
+    for src in pixels.chunks_exact(row_len) {
+        for (d, s) in row.chunks_exact_mut(channels).zip(src.chunks_exact(channels)) {
+            d[..3].copy_from_slice(&[s[2], s[1], s[0]]);
+            if channels == 4 {
+                d[3] = s[3];
+            }
+        }
+        stream.write_all(&row)?;
+    }
+    stream.finish()
 }
