@@ -559,3 +559,74 @@ fn board_sections_deserialize_into_the_configs() {
     let bad: Result<ModbusConfig, _> = toml::from_str("[tcp]\nprot = 502\n");
     assert!(bad.is_err(), "unknown keys are rejected");
 }
+
+/// A `MakeWriter` into a shared buffer, to read the log lines a test caused.
+#[derive(Clone, Default)]
+struct Captured(Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl std::io::Write for Captured {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().expect("log buffer").extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for Captured {
+    type Writer = Captured;
+    fn make_writer(&'a self) -> Captured {
+        self.clone()
+    }
+}
+
+/// Issue 17: every unlock and every settings write leaves an audit line naming who (the TCP
+/// peer's address, or "rtu"), what, and the old and new value; refused writes too.
+#[test]
+fn unlocks_and_settings_writes_are_audited_with_who_what_old_and_new() {
+    let log = Captured::default();
+    let subscriber = tracing_subscriber::fmt().with_writer(log.clone()).with_ansi(false).with_max_level(tracing::Level::INFO).finish();
+    tracing::subscriber::with_default(subscriber, || {
+        // One thread: the server's tasks log through this thread's subscriber.
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+        rt.block_on(async {
+            let f = start(|_| {}).await;
+            let mut ctx = tcp::connect(f.addr).await.expect("connect");
+            assert_eq!(ctx.write_single_register(0, 50).await.expect("io"), Err(ExceptionCode::IllegalFunction));
+            ctx.write_single_coil(map::SETTINGS_UNLOCK.address, true).await.expect("io").expect("unlock");
+            ctx.write_multiple_registers(0, &[50, 90, 5]).await.expect("io").expect("valid write");
+            let local = ctx.disconnect().await;
+            drop(local);
+            // The RS-485 line carries no address: "rtu".
+            let svc = icesight::modbus::ModbusService::new(
+                ServerHandles { snapshot: f.snap.subscribe(), settings: Arc::clone(&f.store), commands: mpsc::channel(1).0 },
+                icesight::modbus::ServicePolicy { read_only: false, unlock_timeout: Duration::from_secs(60) },
+            );
+            svc.handle_from(icesight::modbus::Origin::Rtu, Request::WriteSingleCoil(map::SETTINGS_UNLOCK.address, true)).await.expect("unlock");
+            svc.handle_from(icesight::modbus::Origin::Rtu, Request::WriteSingleRegister(0, 60)).await.expect("write");
+        });
+    });
+    let text = String::from_utf8(log.0.lock().expect("log").clone()).expect("utf-8");
+    let audit: Vec<&str> = text.lines().filter(|l| l.contains("icesight::audit")).collect();
+    let find = |parts: &[&str]| audit.iter().any(|l| parts.iter().all(|p| l.contains(p)));
+    assert!(find(&["127.0.0.1:", "what=\"settings\"", "locked", "refused"]), "a locked write is audited:\n{text}");
+    assert!(find(&["127.0.0.1:", "what=\"settings_unlock\"", "old=false", "new=true"]), "the unlock over TCP:\n{text}");
+    let default = Settings::default();
+    for (field, old, new) in [("warning_threshold_mm", default.warning_threshold_mm, 5.0), ("alarm_threshold_mm", default.alarm_threshold_mm, 9.0), ("hysteresis_mm", default.hysteresis_mm, 0.5)] {
+        let tail = format!("what=\"{field}\" old={old} new={new}");
+        assert!(audit.iter().any(|l| l.contains("127.0.0.1:") && l.ends_with(&tail)), "{tail} over TCP:\n{text}");
+    }
+    assert!(find(&["who=rtu", "what=\"settings_unlock\"", "new=true"]), "the unlock over RTU:\n{text}");
+    assert!(audit.iter().any(|l| l.contains("who=rtu") && l.ends_with("what=\"warning_threshold_mm\" old=5 new=6")), "a write over RTU:\n{text}");
+}
+
+/// Issue 17: tokio-modbus's RTU server (which panicked on malformed frames) is not built into
+/// the library: the RTU line has its own framing; only the tests take its RTU client.
+#[test]
+fn tokio_modbus_is_built_without_its_rtu_server() {
+    let manifest: toml::Value = toml::from_str(include_str!("../Cargo.toml")).expect("Cargo.toml");
+    let features = manifest["dependencies"]["tokio-modbus"]["features"].as_array().expect("features");
+    let features: Vec<&str> = features.iter().filter_map(|v| v.as_str()).collect();
+    assert_eq!(features, ["tcp-server"], "library features of tokio-modbus");
+}

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use tokio::task::JoinHandle;
 
 pub use map::{json, markdown};
-pub use service::{Command, ModbusService, ServerHandles, ServicePolicy};
+pub use service::{Command, ModbusService, Origin, ServerHandles, ServicePolicy};
 pub use snapshot::{RegisterSnapshot, SnapshotSource};
 pub use tcp::connection as serve_tcp_connection;
 
@@ -61,12 +61,6 @@ pub enum ModbusError {
     RtuStopped {
         /// Underlying error.
         source: std::io::Error,
-    },
-    /// The RTU server task panicked (tokio-modbus on a malformed frame).
-    #[error("modbus rtu server task failed: {message}")]
-    RtuPanicked {
-        /// The join error, printed.
-        message: String,
     },
 }
 

@@ -20,7 +20,7 @@ use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio_serial::{DataBits, SerialPortBuilderExt, SerialStream, StopBits};
 
 use super::pdu::{decode_request, encode_response, MAX_PDU_LEN};
-use super::service::{is_write, ModbusService};
+use super::service::{is_write, ModbusService, Origin};
 use super::{ModbusError, Parity, RtuConfig};
 
 /// CRC of Modbus over serial line §2.5.1.2 (CRC-16/MODBUS, low byte sent first).
@@ -88,11 +88,11 @@ async fn answer(adu: &[u8], svc: &ModbusService, out: &mut Vec<u8>) {
     let result = match decode_request(pdu) {
         Ok(req) if unit == 0 => {
             if is_write(&req) {
-                let _ = svc.handle(req).await;
+                let _ = svc.handle_from(Origin::Rtu, req).await;
             }
             return;
         }
-        Ok(req) => svc.handle(req).await,
+        Ok(req) => svc.handle_from(Origin::Rtu, req).await,
         Err(_) if unit == 0 => return,
         Err(e) => Err(e),
     };

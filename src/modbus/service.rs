@@ -11,7 +11,7 @@ use tokio_modbus::prelude::{
 
 use super::map::*;
 use super::snapshot::{discrete_inputs, holding_to_settings, settings_to_holding, LiveState, RegisterSnapshot};
-use crate::settings::{SettingsError, SettingsStore};
+use crate::settings::{Settings, SettingsError, SettingsStore};
 
 /// Most registers one read may return (Modbus application protocol 1.1b3, §6.3/6.4).
 pub const MAX_READ_REGISTERS: u16 = 125;
@@ -139,9 +139,16 @@ impl ModbusService {
         snap.live(now, &live)
     }
 
-    /// Answer one request. Checks, in the specification's order: function (01), quantity (03),
-    /// address (02), then executes (03 invalid value, 01 locked or read-only, 04 failure).
+    /// Answer one request made in-process (tests, fuzzing): [`ModbusService::handle_from`].
     pub async fn handle(&self, req: Request<'_>) -> Result<Response, ExceptionCode> {
+        self.handle_from(Origin::InProcess, req).await
+    }
+
+    /// Answer one request from `who`. Checks, in the specification's order: function (01),
+    /// quantity (03), address (02), then executes (03 invalid value, 01 locked or read-only, 04
+    /// failure). Every unlock-coil write and every settings write is logged with `who` (target
+    /// `icesight::audit`), accepted or not.
+    pub async fn handle_from(&self, who: Origin, req: Request<'_>) -> Result<Response, ExceptionCode> {
         use Request::*;
         match req {
             ReadCoils(a, q) => {
@@ -166,30 +173,30 @@ impl ModbusService {
             }
             WriteSingleCoil(a, v) => {
                 range(a, 1, COIL_LEN)?;
-                self.writable()?;
-                self.write_coil(a, v)?;
+                self.writable().inspect_err(|&e| audit_coil_refused(who, a, v, e))?;
+                self.write_coil(who, a, v)?;
                 Ok(Response::WriteSingleCoil(a, v))
             }
             WriteMultipleCoils(a, coils) => {
                 let q = u16::try_from(coils.len()).map_err(|_| ExceptionCode::IllegalDataValue)?;
                 check_read(a, q, MAX_WRITE_BITS, COIL_LEN)?;
-                self.writable()?;
+                self.writable().inspect_err(|&e| audit_coil_refused(who, a, coils.first().copied().unwrap_or(false), e))?;
                 for (i, &v) in coils.iter().enumerate() {
-                    self.write_coil(a + i as u16, v)?;
+                    self.write_coil(who, a + i as u16, v)?;
                 }
                 Ok(Response::WriteMultipleCoils(a, q))
             }
             WriteSingleRegister(a, v) => {
                 range(a, 1, HOLDING_LEN)?;
                 whole_values(Table::Holding, a, 1)?;
-                self.write_registers(a, &[v]).await?;
+                self.write_registers(who, a, &[v]).await?;
                 Ok(Response::WriteSingleRegister(a, v))
             }
             WriteMultipleRegisters(a, words) => {
                 let q = u16::try_from(words.len()).map_err(|_| ExceptionCode::IllegalDataValue)?;
                 check_read(a, q, MAX_WRITE_REGISTERS, HOLDING_LEN)?;
                 whole_values(Table::Holding, a, q)?;
-                self.write_registers(a, &words).await?;
+                self.write_registers(who, a, &words).await?;
                 Ok(Response::WriteMultipleRegisters(a, q))
             }
             ReadDeviceIdentification(code, object) => device_identification(code, object),
@@ -205,12 +212,14 @@ impl ModbusService {
         }
     }
 
-    fn write_coil(&self, address: u16, on: bool) -> Result<(), ExceptionCode> {
+    fn write_coil(&self, who: Origin, address: u16, on: bool) -> Result<(), ExceptionCode> {
         let cmd = match address {
             a if a == ACKNOWLEDGE_ALARM.address && on => Command::AcknowledgeAlarm,
             a if a == MEASURE_NOW.address && on => Command::MeasureNow,
             a if a == SETTINGS_UNLOCK.address => {
+                let old = self.unlocked(Instant::now());
                 self.set_unlocked(on);
+                tracing::info!(target: "icesight::audit", who = %who, what = "settings_unlock", old, new = on, "settings unlock coil written");
                 return Ok(());
             }
             _ => return Ok(()), // writing 0 to a momentary command coil does nothing
@@ -221,20 +230,75 @@ impl ModbusService {
         })
     }
 
-    async fn write_registers(&self, address: u16, values: &[u16]) -> Result<(), ExceptionCode> {
-        self.writable()?;
+    async fn write_registers(&self, who: Origin, address: u16, values: &[u16]) -> Result<(), ExceptionCode> {
+        let refused = |e: ExceptionCode, why: &str| {
+            tracing::warn!(target: "icesight::audit", who = %who, what = "settings", address, registers = values.len(), exception = ?e, why, "settings write refused");
+            e
+        };
+        self.writable().map_err(|e| refused(e, "read-only"))?;
         if !self.unlocked(Instant::now()) {
-            return Err(ExceptionCode::IllegalFunction);
+            return Err(refused(ExceptionCode::IllegalFunction, "locked"));
         }
         let base = self.handles.settings.current();
-        let new = holding_to_settings(&base, address, values).ok_or(ExceptionCode::IllegalDataValue)?;
+        let new = holding_to_settings(&base, address, values).ok_or_else(|| refused(ExceptionCode::IllegalDataValue, "not a value"))?;
         match self.handles.settings.apply(new).await {
-            Ok(()) => Ok(()),
-            Err(SettingsError::Io { .. } | SettingsError::Task(_) | SettingsError::Decode(_)) => {
-                Err(ExceptionCode::ServerDeviceFailure)
+            Ok(()) => {
+                audit_settings(who, &base, &new);
+                Ok(())
             }
-            Err(_) => Err(ExceptionCode::IllegalDataValue),
+            Err(SettingsError::Io { .. } | SettingsError::Task(_) | SettingsError::Decode(_)) => {
+                Err(refused(ExceptionCode::ServerDeviceFailure, "not persisted"))
+            }
+            Err(e) => Err(refused(ExceptionCode::IllegalDataValue, &e.to_string())),
         }
+    }
+}
+
+/// Who sent a request, for the audit log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// A Modbus TCP client, by its address.
+    Tcp(std::net::SocketAddr),
+    /// The RS-485 line (RTU carries no sender address).
+    Rtu,
+    /// A caller inside this process (tests, fuzzing).
+    InProcess,
+}
+
+impl std::fmt::Display for Origin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Origin::Tcp(a) => write!(f, "{a}"),
+            Origin::Rtu => f.write_str("rtu"),
+            Origin::InProcess => f.write_str("in-process"),
+        }
+    }
+}
+
+/// A coil write refused before it was looked at (read-only server): logged when it is the unlock.
+fn audit_coil_refused(who: Origin, address: u16, on: bool, e: ExceptionCode) {
+    if address == SETTINGS_UNLOCK.address {
+        tracing::warn!(target: "icesight::audit", who = %who, what = "settings_unlock", new = on, exception = ?e, "settings unlock refused (read-only)");
+    }
+}
+
+/// One line per setting an accepted write changed, with its old and new value (one line saying
+/// so when it changed none).
+fn audit_settings(who: Origin, old: &Settings, new: &Settings) {
+    let mut changed = 0;
+    macro_rules! each {
+        ($($field:ident),*) => {$(
+            if old.$field != new.$field {
+                changed += 1;
+                tracing::info!(target: "icesight::audit", who = %who, what = stringify!($field), old = %old.$field, new = %new.$field, "setting written");
+            }
+        )*};
+    }
+    each!(warning_threshold_mm, alarm_threshold_mm, hysteresis_mm, debounce_raise, debounce_clear, bare_diameter_mm, ice_density_kg_per_m3, measurement_interval_s, unit_id);
+    // A field added to Settings stops this compiling until it is listed above.
+    let Settings { warning_threshold_mm: _, alarm_threshold_mm: _, hysteresis_mm: _, debounce_raise: _, debounce_clear: _, bare_diameter_mm: _, ice_density_kg_per_m3: _, measurement_interval_s: _, unit_id: _ } = *new;
+    if changed == 0 {
+        tracing::info!(target: "icesight::audit", who = %who, what = "settings", "settings written, none changed");
     }
 }
 

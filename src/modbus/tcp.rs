@@ -21,7 +21,7 @@ use tokio::task::JoinSet;
 use tokio::time::timeout;
 
 use super::pdu::{decode_request, encode_response, MAX_PDU_LEN};
-use super::service::ModbusService;
+use super::service::{ModbusService, Origin};
 use super::TcpConfig;
 
 /// Accept connections forever (until the task is aborted).
@@ -67,7 +67,7 @@ fn bad(msg: String) -> io::Error {
 
 /// Serve one connection: one request at a time, in order (pipelined requests are answered in
 /// sequence, none is lost). Generic over the stream so that the fuzz target (`fuzz/`) runs this
-/// very loop on in-memory bytes; `peer` is only logged.
+/// very loop on in-memory bytes; `peer` is logged and named in the audit lines.
 pub async fn connection<S: AsyncRead + AsyncWrite + Unpin>(
     mut s: S,
     peer: SocketAddr,
@@ -107,7 +107,7 @@ pub async fn connection<S: AsyncRead + AsyncWrite + Unpin>(
         .map_err(|_| io::Error::new(io::ErrorKind::TimedOut, "incomplete frame"))??;
         let req = &pdu[..n];
         let result = match decode_request(req) {
-            Ok(r) => svc.handle(r).await,
+            Ok(r) => svc.handle_from(Origin::Tcp(peer), r).await,
             Err(e) => Err(e),
         };
         out.clear();
