@@ -75,8 +75,10 @@ fn shipped_boards_say_what_the_issue_asks() {
     assert_eq!(sim.modbus["tcp"]["port"].as_integer(), Some(1502));
     assert_eq!(sim.modbus["tcp"]["bind_addr"].as_str(), Some("127.0.0.1"));
     assert_eq!(sim.measure.interval_s, 3.0);
-    // The built-in copy is the file in boards/.
-    let file = Board::load(&boards_dir().join("sim.toml")).expect("sim.toml");
+    // The built-in copy is the file in boards/ (whose replay folder resolves against boards/).
+    let mut file = Board::load(&boards_dir().join("sim.toml")).expect("sim.toml");
+    assert_eq!(file.camera.devices, [boards_dir().parent().expect("repo").join("fixtures")]);
+    file.camera.devices.clone_from(&sim.camera.devices);
     assert_eq!((file.board, file.camera, file.measure), (sim.board, sim.camera, sim.measure));
 }
 
@@ -278,4 +280,35 @@ fn sim_board_checks_against_the_bundled_fixture() {
     let report = b.check().unwrap_or_else(|e| panic!("{e}"));
     let text = report.to_string();
     assert!(text.contains("fixtures/lab-1/calib.yml: 1280x960 px"), "{text}");
+}
+
+/// Issue 17: relative paths in a board file resolve against the folder of the file that holds
+/// them (a base's against the base's), not the working directory: `icesight check` run from
+/// another folder finds the calibration beside the board and the sim board's own fixtures.
+#[test]
+fn relative_paths_resolve_against_the_board_files_folder() {
+    let dir = crate::common::scratch("board-relative-paths");
+    let (boxdir, elsewhere) = (dir.join("box"), dir.join("elsewhere"));
+    std::fs::create_dir_all(&boxdir).expect("box");
+    std::fs::create_dir_all(&elsewhere).expect("elsewhere");
+    std::fs::create_dir_all(dir.join("frames")).expect("frames");
+    std::fs::copy(crate::common::fixtures().join("lab-1/calib.yml"), dir.join("calib.yml")).expect("calib");
+    let sim = boards_dir().join("sim.toml");
+    let board = boxdir.join("board.toml");
+    std::fs::write(&board, format!("inherit = {:?}\n[camera]\ndevices = [\"../frames\"]\n[paths]\ncalibration = \"../calib.yml\"\nsettings = \"state/settings.bin\"\n", sim.display().to_string())).expect("board");
+    let b = Board::load(&board).expect("loads");
+    assert_eq!(b.paths.calibration, dir.join("calib.yml"));
+    assert_eq!(b.paths.settings, boxdir.join("state/settings.bin"));
+    assert_eq!(b.camera.devices, vec![dir.join("frames")]);
+    // Inherited from boards/sim.toml: resolved against boards/.
+    let root = boards_dir().parent().expect("repo").to_path_buf();
+    assert_eq!(b.paths.diagnostics_dir, root.join("target/sim/diagnostics"));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_icesight")).current_dir(&elsewhere).args(["check", "--board"]).arg(&board).output().expect("icesight check");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "check from another folder: {}{out}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains(&format!("{}: 1280x960 px", dir.join("calib.yml").display())), "{out}");
+    // The built-in board still means the repository's fixtures from its root.
+    let builtin = Board::embedded_default().expect("built-in");
+    assert_eq!(builtin.camera.devices, vec![PathBuf::from("fixtures")]);
+    assert_eq!(builtin.paths.calibration, PathBuf::from("fixtures/lab-1/calib.yml"));
 }

@@ -85,12 +85,13 @@ fn frames(dir: &Path) -> PathBuf {
     frames
 }
 
-/// A board over the repository's `boards/sim.toml`: these frames, files in `dir`, 1 s interval,
-/// room for the 32 clients and the writer.
+/// A board over the repository's `boards/sim.toml`: these frames (320×240 a side, which the
+/// board says, with a crop of the whole eye), files in `dir`, 1 s interval, room for the 32
+/// clients and the writer.
 fn board(dir: &Path, frames: &Path, port: u16) -> PathBuf {
     let sim = Path::new(env!("CARGO_MANIFEST_DIR")).join("boards/sim.toml");
     let text = format!(
-        "inherit = {sim:?}\n[board]\nname = \"soak\"\n[camera]\ndevices = [{frames:?}]\n[paths]\ncalibration = {calib:?}\nsettings = {settings:?}\ndiagnostics_dir = {diag:?}\n[measure]\ninterval_s = 1.0\n[modbus.tcp]\nbind_addr = \"127.0.0.1\"\nport = {port}\nmax_connections = 40\n",
+        "inherit = {sim:?}\n[board]\nname = \"soak\"\n[camera]\ndevices = [{frames:?}]\nwidth = 320\nheight = 240\n[frame]\ncrop_width = 320\ncrop_height = 240\n[paths]\ncalibration = {calib:?}\nsettings = {settings:?}\ndiagnostics_dir = {diag:?}\n[measure]\ninterval_s = 1.0\n[modbus.tcp]\nbind_addr = \"127.0.0.1\"\nport = {port}\nmax_connections = 40\n",
         sim = sim.display().to_string(),
         frames = frames.display().to_string(),
         calib = frames.join("a-clean/calib.yml").display().to_string(),
@@ -100,6 +101,19 @@ fn board(dir: &Path, frames: &Path, port: u16) -> PathBuf {
     let path = dir.join("board.toml");
     std::fs::write(&path, text).expect("board");
     path
+}
+
+/// Issue 17: the soak's board is one `icesight check` accepts (it said 1280×960 eyes, inherited
+/// from the sim board, over 320×240 frames and calibration).
+#[test]
+fn soak_board_passes_check() {
+    let dir = crate::common::scratch("soak-board-check");
+    let frames = frames(&dir);
+    let board = board(&dir, &frames, free_port());
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_icesight")).args(["check", "--board"]).arg(&board).output().expect("icesight check");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "icesight check refused the soak board: {}{out}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("320x240 px"), "{out}");
 }
 
 fn spawn(board: &Path, dir: &Path, n: u32) -> Child {

@@ -12,9 +12,8 @@
 #
 # Result:
 #   DEST/root/        the unpacked root (qemu's -L prefix, and the -rpath-link folders)
-#   DEST/links/       libopencv_X.so -> root/usr/lib/<triple>/libopencv_X.so.406, and libpng16.so,
-#                     libturbojpeg.so likewise (runtime packages ship no unversioned links; the
-#                     linker needs them for -lopencv_X, -lpng16, -lturbojpeg)
+#   DEST/links/       libopencv_X.so -> root/usr/lib/<triple>/libopencv_X.so.406 (runtime packages
+#                     ship no unversioned links; the linker needs them for -lopencv_X)
 #   DEST/.complete    written last; when present the sysroot is reused as is.
 set -euo pipefail
 
@@ -34,10 +33,11 @@ fi
 # OpenCV's soname suffix on bookworm: 406 (4.6). Keep in one place.
 cv=406
 # Runtime packages whose libraries we link (their dependencies come along), plus libstdc++ for the
-# C++ shim the opencv crate compiles. Images are read with libpng and TurboJPEG directly (src/image),
-# so neither imgcodecs (GDAL, poppler, ... ) nor the contrib package is needed.
+# C++ shim the opencv crate compiles. Images are read by src/image through the png crate (pure
+# Rust) and libjpeg-turbo built from source into the binary, so neither imgcodecs (GDAL,
+# poppler, ...), the contrib package, libpng nor libturbojpeg is needed.
 pkgs=(libopencv-core$cv libopencv-imgproc$cv libopencv-calib3d$cv libopencv-features2d$cv
-      libopencv-flann$cv libpng16-16 libturbojpeg0 libstdc++6 libgcc-s1 libc6)
+      libopencv-flann$cv libstdc++6 libgcc-s1 libc6)
 
 rm -rf "$dest"
 mkdir -p "$dest"
@@ -89,23 +89,11 @@ if [[ $n -eq 0 ]]; then
   echo "sysroot: no libopencv_*.so.$cv found under $libdir" >&2
   exit 1
 fi
-for so in libpng16.so.16 libturbojpeg.so.0; do
-  found=""
-  for d in "usr/lib/$triple" "lib/$triple"; do
-    [[ -e "$dest/root/$d/$so" ]] && { found="$d/$so"; break; }
-  done
-  if [[ -z "$found" ]]; then
-    echo "sysroot: $so not found under $dest/root" >&2
-    exit 1
-  fi
-  ln -sf "../root/$found" "$dest/links/${so%.*}"
-done
 # Every library the linked OpenCV modules need, transitively, must be in the root: otherwise the
 # link fails late with undefined references (or the binary fails to start under qemu).
 declare -A seen=()
 queue=()
 for m in core imgproc calib3d features2d flann; do queue+=("libopencv_$m.so.$cv"); done
-queue+=(libpng16.so.16 libturbojpeg.so.0)
 missing=()
 while [[ ${#queue[@]} -gt 0 ]]; do
   lib=${queue[0]}; queue=("${queue[@]:1}")
@@ -125,7 +113,7 @@ if [[ ${#missing[@]} -gt 0 ]]; then
   echo "sysroot: libraries needed but not in the sysroot: ${missing[*]} (add their packages to pkgs)" >&2
   exit 1
 fi
-echo "sysroot: ${#seen[@]} libraries needed by the linked OpenCV modules, libpng and TurboJPEG, all present"
+echo "sysroot: ${#seen[@]} libraries needed by the linked OpenCV modules, all present"
 
 rm -rf "$state/archives" "$state/cache"   # the unpacked root is what we keep (~100 MB less)
 touch "$dest/.complete"

@@ -22,6 +22,7 @@ pub(super) fn load_chain(path: &Path, read: Reader<'_>) -> Result<Vec<(PathBuf, 
         }
         let text = read(&p)?;
         let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| BoardError::Syntax { path: p.clone(), message: e.to_string().trim().to_string() })?;
+        resolve_paths(&mut table, &folder_of(&p));
         match table.remove("inherit") {
             None => {}
             Some(toml::Value::String(rel)) => {
@@ -38,19 +39,58 @@ pub(super) fn load_chain(path: &Path, read: Reader<'_>) -> Result<Vec<(PathBuf, 
 
 /// A path's identity for cycle detection: canonical when the file exists, lexical otherwise.
 pub(super) fn identity(p: &Path) -> PathBuf {
-    std::fs::canonicalize(p).unwrap_or_else(|_| {
-        let mut out = PathBuf::new();
-        for c in p.components() {
-            match c {
-                Component::CurDir => {}
-                Component::ParentDir if out.file_name().is_some() => {
-                    out.pop();
-                }
-                other => out.push(other.as_os_str()),
+    std::fs::canonicalize(p).unwrap_or_else(|_| lexical(p))
+}
+
+/// `p` with `.` dropped and `dir/..` folded, without asking the file system.
+fn lexical(p: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for c in p.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir if out.file_name().is_some() => {
+                out.pop();
+            }
+            other => out.push(other.as_os_str()),
+        }
+    }
+    out
+}
+
+/// The folder a board file's relative paths resolve against: the file's own; for the built-in
+/// board, `boards/` under the working directory (as if it were the repository's `boards/sim.toml`).
+fn folder_of(file: &Path) -> PathBuf {
+    let dir = file.parent().unwrap_or(Path::new(""));
+    dir.strip_prefix(BUILT_IN).map(Path::to_path_buf).unwrap_or_else(|_| dir.to_path_buf())
+}
+
+/// The name the built-in board files go by (`<built-in>/boards/sim.toml`).
+pub(super) const BUILT_IN: &str = "<built-in>";
+
+/// Rewrites the relative paths a board file holds (`[paths]` and `[camera] devices`) against
+/// `dir`, the folder of that file, so that a board means the same files from any working
+/// directory, and a base file's paths stay its own when another file inherits them.
+fn resolve_paths(table: &mut toml::Table, dir: &Path) {
+    let fix = |v: &mut toml::Value| {
+        if let toml::Value::String(s) = v {
+            let p = Path::new(s.as_str());
+            if p.is_relative() && !s.is_empty() {
+                *s = lexical(&dir.join(p)).to_string_lossy().into_owned();
             }
         }
-        out
-    })
+    };
+    if let Some(toml::Value::Table(paths)) = table.get_mut("paths") {
+        for key in ["calibration", "settings", "diagnostics_dir"] {
+            if let Some(v) = paths.get_mut(key) {
+                fix(v);
+            }
+        }
+    }
+    if let Some(toml::Value::Table(camera)) = table.get_mut("camera") {
+        if let Some(toml::Value::Array(devices)) = camera.get_mut("devices") {
+            devices.iter_mut().for_each(fix);
+        }
+    }
 }
 
 /// Merges `over` into `base`: tables recursively, anything else replaced.

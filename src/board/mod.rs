@@ -3,9 +3,10 @@
 //! A board file may start with `inherit = "base.toml"` (a path relative to the file itself). The
 //! inherited file is loaded first and the board's own tables are merged into it recursively (a
 //! table merges key by key, any other value, arrays included, replaces); only then is the result
-//! deserialized, so every key of the merged document must be known. Relative paths *inside* the
-//! board (`[paths]`, replay folders) are relative to the working directory of the process: the
-//! systemd unit runs in `/var/lib/icesight`, the simulation from the repository root.
+//! deserialized, so every key of the merged document must be known. Relative paths *inside* a
+//! board file (`[paths]`, `[camera] devices`, e.g. replay folders) are relative to the folder of
+//! the file that holds them, whatever the working directory; the built-in simulation board's
+//! are relative to `boards/` under the working directory (the repository root when simulating).
 #![forbid(unsafe_code)]
 
 use crate::calib::{CalibError, StereoCalib};
@@ -340,7 +341,7 @@ impl Board {
             Some("base.toml") => Ok(BASE_TOML.to_string()),
             _ => Err(BoardError::Io { path: p.to_path_buf(), source: std::io::ErrorKind::NotFound.into() }),
         };
-        Board::load_with(Path::new("<built-in>/boards/sim.toml"), &read)
+        Board::load_with(&Path::new(inherit::BUILT_IN).join("boards/sim.toml"), &read)
     }
 
     /// Parses one board from text (no `inherit` allowed, since there is no file to resolve it
