@@ -13,6 +13,7 @@ mod device;
 mod eval;
 mod event;
 mod fuzz_regressions;
+mod image;
 mod measure;
 mod modbus;
 mod pipeline;
