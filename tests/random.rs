@@ -67,11 +67,9 @@ fn bad_random_usage_exits_2() {
 /// in release on this machine): no `ok` answer off by more than max(3 mm, 3σ), no `degraded`
 /// one off by more than 3σ.
 ///
-/// Ignored until the lead's verification checks land (issue 14 part 2, `src/measure/`:
-/// predicted silhouettes against the edges in both images, band widths, a unique range peak,
-/// robust stations): on today's measurement it fails (see the README for the seeds and why).
+/// Was ignored until the verification checks landed (`src/measure/verify.rs`); with them the
+/// twelve scenes give 7 ok, 2 degraded, 3 invalid and no wrong answer (32 s here).
 #[test]
-#[ignore = "fails on today's measurement until issue 14's verification checks land (src/measure/, the lead's work)"]
 fn randomized_subset_has_no_wrong_answers() {
     let mut records = Vec::new();
     for preset in [Preset::Lab, Preset::Field] {
