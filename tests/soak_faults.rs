@@ -226,7 +226,7 @@ async fn corrupt_frame(frames: &Path, secs: u64) {
     let l = frames.join("a-clean/left.png");
     let good = std::fs::read(&l).expect("left.png");
     let mut bad = good[..good.len() / 3].to_vec();
-    bad.extend(std::iter::repeat_n(0xA5u8, 512));
+    bad.extend(std::iter::repeat(0xA5u8).take(512));
     std::fs::write(&l, &bad).expect("corrupt");
     sleep(Duration::from_secs(secs)).await;
     std::fs::write(&l, &good).expect("restore");
