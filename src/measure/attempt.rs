@@ -216,7 +216,7 @@ pub(super) fn check(gl: &Gray, gr: &Gray, rect: &Rectifier, cfg: &MeasureConfig,
     let (tx, ty) = traced.refined.axis.direction();
     let across = if rect.is_vertical() { tx.abs() } else { ty.abs() };
     a.checks.range = if across < std::f64::consts::FRAC_1_SQRT_2 {
-        let d0 = rect.focal_px() * rect.baseline_m() / fit.axis_point.z.max(1e-6);
+        let d0 = rect.disparity_at_px(fit.axis_point.z);
         let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
         let reach = (d_max - d0).max(d0 - d_min).clamp(4.0, MAX_RANGE_SEARCH_PX);
         verify::range_agreement(gl, gr, &traced.refined, &fit, rect.p1(), rect.p2(), rect.is_vertical(), &RangeParams { search_px: reach, max_samples: RANGE_SAMPLES, band_fraction: 0.7 }, &mut s.verify)

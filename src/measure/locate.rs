@@ -144,11 +144,8 @@ impl Locator {
         let min_votes = (self.small.cols().max(self.small.rows()) as f64 * 0.25) as i32;
         self.cand.clear();
         for (rho, theta) in self.hough.lines(&self.edges, std::f64::consts::PI / 720.0, min_votes.max(10), MAX_CANDIDATE_LINES)? {
-            if let Some((aim, tol)) = self.aim {
-                let d = (theta - aim).rem_euclid(std::f64::consts::PI);
-                if d.min(std::f64::consts::PI - d) > tol {
-                    continue;
-                }
+            if self.aim.is_some_and(|(aim, tol)| angle_between(theta, aim) > tol) {
+                continue;
             }
             // Cannot fail: at most MAX_CANDIDATE_LINES.
             let _ = self.cand.push(Line { rho: rho / scale, theta });
@@ -231,8 +228,13 @@ const MAX_DIRECTIONS: usize = 8;
 /// Whether two axis angles (rad) are one direction: within [`PAIR_PARALLEL_DEG`], θ and θ + π
 /// being one line.
 fn same_direction(a: f64, b: f64) -> bool {
+    angle_between(a, b) < PAIR_PARALLEL_DEG.to_radians()
+}
+
+/// Angle between two line normals θ (rad), 0..=π/2: θ and θ + π are one line.
+pub fn angle_between(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(std::f64::consts::PI);
-    d.min(std::f64::consts::PI - d) < PAIR_PARALLEL_DEG.to_radians()
+    d.min(std::f64::consts::PI - d)
 }
 
 /// Every pair of candidate lines within 1.5° of parallel and 3 px to `max_gap` apart, as a band.

@@ -2,7 +2,7 @@
 
 use super::attempt::{check, fit, trace};
 use super::verify::Failure;
-use super::locate::{Band, Gray, Hypotheses, Line};
+use super::locate::{angle_between, Gray, Hypotheses};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
 use super::workspace::{Details, Workspace};
 use super::{MeasureError, Measurement, Quality, Reason};
@@ -90,8 +90,7 @@ pub const MAX_AXIS_DISAGREEMENT_DEG: f64 = 3.0;
 
 /// Angle between two image lines (degrees, 0..=90): θ and θ + π are one line.
 fn axis_angle_deg(a: &super::locate::Line, b: &super::locate::Line) -> f64 {
-    let d = (a.theta - b.theta).rem_euclid(std::f64::consts::PI);
-    d.min(std::f64::consts::PI - d).to_degrees()
+    angle_between(a.theta, b.theta).to_degrees()
 }
 
 /// Measures the conductor on a rectified pair, writing what it found into `details` (cleared
@@ -147,9 +146,8 @@ fn trace_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cf
     // MAX_AXIS_DISAGREEMENT_DEG (depth varying along the line turns them by a degree at most).
     let mut n = 0;
     ws.scratch.new_bands();
-    let expected = Line { theta: (cfg.axis_angle_deg + 90.0).to_radians(), rho: 0.0 };
-    let aimed = |b: &Band| axis_angle_deg(&b.axis, &expected) <= cfg.axis_tolerance_deg;
-    for (il, bl) in bands_l.iter().enumerate().filter(|(_, b)| aimed(b)) {
+    // Both bands lie within the board's aim: the locator took only lines inside it.
+    for (il, bl) in bands_l.iter().enumerate() {
         for (ir, br) in bands_r.iter().enumerate().filter(|(_, br)| axis_angle_deg(&bl.axis, &br.axis) <= MAX_AXIS_DISAGREEMENT_DEG) {
             let Some(slot) = ws.attempts.get_mut(n) else { break };
             n += 1;
@@ -225,7 +223,7 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
     details.keep(chosen);
     let sys_mm = sys_px * distance_m / rect.focal_px() * 1000.0;
     // A range known to δ px of disparity scales the diameter by δ / d.
-    let disparity_px = rect.focal_px() * rect.baseline_m() / fit.axis_point.z.max(1e-9);
+    let disparity_px = rect.disparity_at_px(fit.axis_point.z);
     let range_mm = diameter_mm * details.checks.map_or(0.0, |c| c.range_sigma_px()) / disparity_px;
     let sigma_mm = (2.0 * fit.radius_sigma_m * 1000.0).hypot(sys_mm).hypot(range_mm);
     let t = radial_thickness_mm(diameter_mm, cfg.bare_diameter_mm);

@@ -257,8 +257,12 @@ impl Rectifier {
 
     /// The disparity range (px) for depths between `min_depth_m` and `max_depth_m`.
     pub fn disparity_range_px(&self, min_depth_m: f64, max_depth_m: f64) -> (f64, f64) {
-        let fb = self.focal_px() * self.baseline_m();
-        (fb / max_depth_m.max(1e-6), fb / min_depth_m.max(1e-6))
+        (self.disparity_at_px(max_depth_m), self.disparity_at_px(min_depth_m))
+    }
+
+    /// Disparity (px) of a point at `depth_m` along the rectified optical axis: f·B / Z.
+    pub fn disparity_at_px(&self, depth_m: f64) -> f64 {
+        self.focal_px() * self.baseline_m() / depth_m.max(1e-6)
     }
 
     /// Disparity along the baseline of a rectified match (px): x_l − x_r, or y_l − y_r when vertical.
