@@ -25,6 +25,10 @@ pub(super) struct Attempt {
     pub checks: Checks,
     pub failure: Option<Failure>,
     pub stations: usize,
+    /// A silhouette left out of the fit (camera 0 left / 1 right, edge 0 `a` / 1 `b`): one that
+    /// lies inside the outline the other three and the points give is a shading boundary on the
+    /// conductor, not its outline (see [`check`]).
+    pub dropped: Option<(usize, usize)>,
     /// What [`trace`] left for [`fit`]: the edges and texture held up (with the band refined to
     /// the edges), or the measurement that says why not.
     pub traced: Result<Traced, Measurement>,
@@ -32,7 +36,7 @@ pub(super) struct Attempt {
 
 impl Default for Attempt {
     fn default() -> Self {
-        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, checks: Checks::default(), failure: None, stations: 0, traced: Err(Measurement::default()) }
+        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, checks: Checks::default(), failure: None, stations: 0, dropped: None, traced: Err(Measurement::default()) }
     }
 }
 
@@ -77,7 +81,8 @@ fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64
         // (biased by window foreshortening near the limbs) pull the radius; the systematic part
         // enters the reported uncertainty instead.
         let sigma_px = e.rms_px.max(0.02) / (e.points.len().max(1) as f64).sqrt();
-        TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f, centre }
+        let floor_px = e.systematic_px.max(super::run::EDGE_FLOOR_PX);
+        TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f, floor_m: floor_px * range_m / f, centre }
     })
 }
 
@@ -113,6 +118,7 @@ pub(super) fn trace(gl: &Gray, gr: &Gray, bands: ((usize, Band), (usize, Band)),
     a.fit = None;
     a.failure = None;
     a.checks = Checks::default();
+    a.dropped = None;
     a.bands = (bands.0 .1, bands.1 .1);
     a.traced = trace_inner(gl, gr, bands, rect, cfg, s, a, times);
 }
@@ -159,8 +165,11 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
     a.failure = None;
     a.checks = Checks::default();
     let Traced { refined, left_pair } = a.traced.clone()?;
-    let (band_l, band_r, stations) = (a.bands.0, a.bands.1, a.stations);
+    let (band_l, band_r, stations, dropped) = (a.bands.0, a.bands.1, a.stations, a.dropped);
+    let kept = |cam: usize, edge: usize| dropped != Some((cam, edge));
     let enough = |e: &EdgeFit| e.points.len() >= cfg.min_stations;
+    // The first camera is one whose two silhouettes both enter the fit.
+    let left_pair = left_pair && kept(0, 0) && kept(0, 1);
     let (sil_l, sil_r) = (&a.sil_l, &a.sil_r);
     let t3 = Instant::now();
     let points = &mut s.points;
@@ -176,11 +185,11 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
     let mut solve = |range: f64| {
         let l = planes_of(sil_l, &band_l, rect.p1(), Point3::origin(), range);
         let r = planes_of(sil_r, &band_r, rect.p2(), centre_r, range);
-        let (first, second, second_edges) = if left_pair { (l, r, [&sil_r.a, &sil_r.b]) } else { (r, l, [&sil_l.a, &sil_l.b]) };
+        let (first, second, second_edges, second_cam) = if left_pair { (l, r, [&sil_r.a, &sil_r.b], 1) } else { (r, l, [&sil_l.a, &sil_l.b], 0) };
         // The first camera's two planes, then those of the second camera's edges seen enough.
         let mut planes = [first[0], first[1], first[0], first[1]];
         let mut n = 2;
-        for (p, _) in second.iter().zip(second_edges).filter(|(_, e)| enough(e)) {
+        for (_, (p, _)) in second.iter().zip(second_edges).enumerate().filter(|(i, (_, e))| enough(e) && kept(second_cam, *i)) {
             planes[n] = *p;
             n += 1;
         }
@@ -209,8 +218,23 @@ pub(super) fn check(gl: &Gray, gr: &Gray, rect: &Rectifier, cfg: &MeasureConfig,
         a.failure = Some(Failure::Inconsistent);
         return;
     };
-    a.checks.left = verify::silhouette_agreement(&a.sil_l, &pl, min_points);
-    a.checks.right = verify::silhouette_agreement(&a.sil_r, &pr, min_points);
+    let skip = |cam: usize| a.dropped.filter(|d| d.0 == cam).map(|d| d.1);
+    a.checks.left = verify::silhouette_agreement(&a.sil_l, &pl, min_points, skip(0));
+    a.checks.right = verify::silhouette_agreement(&a.sil_r, &pr, min_points, skip(1));
+    // A silhouette left out must lie inside the outline the rest predicts (a shading boundary
+    // on the conductor); one outside it would say the conductor is wider than the fit.
+    if let Some((cam, edge)) = a.dropped {
+        let (sil, predicted) = if cam == 0 { (&a.sil_l, &pl) } else { (&a.sil_r, &pr) };
+        let e = if edge == 0 { &sil.a } else { &sil.b };
+        if !verify::lies_inside(e, predicted) {
+            a.failure = Some(Failure::Inconsistent);
+            return;
+        }
+    }
+    if a.checks.failure(3) == Some(Failure::Inconsistent) {
+        a.failure = Some(Failure::Inconsistent);
+        return;
+    }
     // The range rests on the images' texture where the baseline runs along the conductor (the
     // silhouettes then shift along themselves); across it the silhouettes fix it.
     let (tx, ty) = traced.refined.axis.direction();

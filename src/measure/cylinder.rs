@@ -21,6 +21,9 @@ pub struct TangentPlane {
     pub inward: Vector3<f64>,
     /// 1σ position uncertainty of the plane at the conductor (m).
     pub sigma_m: f64,
+    /// The systematic accuracy floor of the plane's position at the conductor (m): what its tilt
+    /// is known to over the conductor's length, beyond the random `sigma_m`.
+    pub floor_m: f64,
     /// The centre of the camera the plane comes from (m).
     pub centre: Point3<f64>,
 }
@@ -81,8 +84,19 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize, s
         m += n * n.transpose();
     }
     let eig = m.symmetric_eigen();
-    let (imin, _) = eig.eigenvalues.iter().enumerate().fold((0, f64::INFINITY), |b, (i, &v)| if v < b.1 { (i, v) } else { b });
-    let mut a: Vector3<f64> = eig.eigenvectors.column(imin).into_owned();
+    let mut order = [0, 1, 2];
+    order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
+    let mut a: Vector3<f64> = eig.eigenvectors.column(order[0]).into_owned();
+    // Planes that nearly coincide (a baseline along the conductor) fix the axis direction only
+    // across them; the tilt towards the second eigenvector comes from the points then.
+    if points.len() >= min_points.max(10) {
+        let mid: Vector3<f64> = eig.eigenvectors.column(order[1]).into_owned();
+        let spread = (eig.eigenvalues[order[1]] - eig.eigenvalues[order[0]]).max(0.0);
+        let sigma_n = planes.iter().map(|p| p.sigma_m.max(p.floor_m)).fold(0.0, f64::max);
+        if let Some(k) = points_tilt(points, &a, &mid, spread, sigma_n, rhos, abs_res) {
+            a = (a + mid * k).normalize();
+        }
+    }
     if a.x < 0.0 {
         a = -a;
     }
@@ -196,6 +210,71 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize, s
     })
 }
 
+/// The tilt k of the points' line towards `mid` (v = v₀ + k·u, u along `a`, v along `mid`),
+/// robustly (the line through the medians of eight slices along the axis, then least squares
+/// over the points within 3σ of it), shrunk towards the planes' own direction by how well they fix
+/// it: planes whose normals spread by `spread` (eigenvalue gap of Σ n nᵀ) with a position scatter
+/// `sigma_n` (m) over the points' length. `None` without a usable spread of points along the axis.
+fn points_tilt(points: &[Point3<f64>], a: &Vector3<f64>, mid: &Vector3<f64>, spread: f64, sigma_n: f64, us: &mut Vec<f64>, res: &mut Vec<f64>) -> Option<f64> {
+    us.clear();
+    us.extend(points.iter().map(|p| p.coords.dot(a)));
+    us.sort_by(|x, y| x.total_cmp(y));
+    let n = us.len();
+    let (lo, hi) = (us[n / 20], us[n - 1 - n / 20]);
+    if !(hi > lo) {
+        return None;
+    }
+    // Medians of v in eight slices along u.
+    const SLICES: usize = 8;
+    let mut meds = [(0.0, 0.0); SLICES];
+    let mut count = 0;
+    for (i, m) in meds.iter_mut().enumerate() {
+        let (a0, a1) = (lo + (hi - lo) * i as f64 / SLICES as f64, lo + (hi - lo) * (i + 1) as f64 / SLICES as f64);
+        res.clear();
+        res.extend(points.iter().filter(|p| (a0..a1).contains(&p.coords.dot(a))).map(|p| p.coords.dot(mid)));
+        if res.len() >= 3 {
+            *m = (0.5 * (a0 + a1), median(res));
+            count += 1;
+        } else {
+            *m = (f64::NAN, f64::NAN);
+        }
+    }
+    if count < 3 {
+        return None;
+    }
+    let (mut v0, mut k) = line_of(meds.iter().copied().filter(|m| m.0.is_finite()))?;
+    let uv = |p: &Point3<f64>| (p.coords.dot(a), p.coords.dot(mid));
+    for _ in 0..3 {
+        res.clear();
+        res.extend(points.iter().map(|p| {
+            let (u, v) = uv(p);
+            (v - v0 - k * u).abs()
+        }));
+        let scale = (1.4826 * median(res)).max(1e-6);
+        let inliers = points.iter().map(&uv).filter(|&(u, v)| (v - v0 - k * u).abs() < 3.0 * scale);
+        let (n, su, sv) = inliers.clone().fold((0.0, 0.0, 0.0), |s, (u, v)| (s.0 + 1.0, s.1 + u, s.2 + v));
+        if n < 10.0 {
+            return None;
+        }
+        let (mu, mv) = (su / n, sv / n);
+        let (sxx, sxy) = inliers.fold((0.0, 0.0), |s, (u, v)| (s.0 + (u - mu).powi(2), s.1 + (u - mu) * (v - mv)));
+        // The planes' constraint on k: Σ(n·a)² grows by spread·k², each plane known to
+        // sigma_n over the points' length.
+        let length = (sxx / n).sqrt().max(1e-6);
+        k = sxy / (sxx + scale.powi(2) * spread * (length / sigma_n.max(1e-9)).powi(2));
+        v0 = mv - k * mu;
+    }
+    Some(k)
+}
+
+/// Least-squares line y = v₀ + k·x through the points: (v₀, k).
+fn line_of(pts: impl Iterator<Item = (f64, f64)> + Clone) -> Option<(f64, f64)> {
+    let (n, sx, sy) = pts.clone().fold((0.0, 0.0, 0.0), |s, (x, y)| (s.0 + 1.0, s.1 + x, s.2 + y));
+    let (mx, my) = (sx / n, sy / n);
+    let (sxx, sxy) = pts.fold((0.0, 0.0), |s, (x, y)| (s.0 + (x - mx).powi(2), s.1 + (x - mx) * (y - my)));
+    (sxx > 0.0).then(|| (my - sxy / sxx * mx, sxy / sxx))
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
@@ -222,7 +301,7 @@ mod tests {
             let n = (u * sa * -1.0 + v * ca * sgn).normalize();
             let n = if n.dot(&perp) > 0.0 { -n } else { n };
             let n = n * 1.0;
-            TangentPlane { plane: Vector4::new(n.x, n.y, n.z, -n.dot(&centre.coords)), inward: perp, sigma_m: 1e-5, centre }
+            TangentPlane { plane: Vector4::new(n.x, n.y, n.z, -n.dot(&centre.coords)), inward: perp, sigma_m: 1e-5, floor_m: 1e-5, centre }
         })
     }
 
@@ -233,6 +312,38 @@ mod tests {
         planes.extend(tangent_planes_from(Point3::new(0.0, 0.2, 0.0), axis_p, a, r));
         let f = fit(&planes, &[], 20, &mut FitScratch::default()).expect("fit");
         assert!((f.radius_m - r).abs() < 1e-6, "radius {}", f.radius_m);
+    }
+
+    #[test]
+    fn points_fix_the_depth_tilt_that_nearly_coinciding_planes_cannot() {
+        // A conductor receding at 15° in depth before a horizontal rig: the four tangent planes
+        // all nearly contain the baseline, so a 1.5 mrad turn of one plane (a pixel and a half
+        // over a 1000 px line) swings the axis by degrees; the points hold it.
+        let yaw: f64 = 15f64.to_radians();
+        let (axis_p, a, r) = (Point3::new(0.0, 0.05, 1.5), Vector3::new(yaw.cos(), 0.0, yaw.sin()), 0.02);
+        let mut planes = tangent_planes_from(Point3::origin(), axis_p, a, r).to_vec();
+        planes.extend(tangent_planes_from(Point3::new(0.1, 0.0, 0.0), axis_p, a, r));
+        let n = planes[1].plane.xyz();
+        let tilted = (n + a * 1.5e-3).normalize();
+        let c = planes[1].centre.coords;
+        planes[1].plane = Vector4::new(tilted.x, tilted.y, tilted.z, -tilted.dot(&c));
+        let mut rng = crate::synth::Rng::new(2);
+        let pts: Vec<Point3<f64>> = (0..300)
+            .map(|i| {
+                // Points on the front of the surface along 0.8 m of the axis, 5 mm depth noise.
+                let s = i as f64 / 300.0 * 0.8 - 0.4;
+                let ang = rng.range(-1.0, 1.0);
+                let on_axis = axis_p + a * s;
+                let towards_camera = (Point3::origin() - on_axis).normalize();
+                let side = a.cross(&towards_camera).normalize();
+                let p = on_axis + (towards_camera * ang.cos() + side * ang.sin()) * r;
+                p + p.coords.normalize() * (0.005 * rng.normal())
+            })
+            .collect();
+        let f = fit(&planes, &pts, 20, &mut FitScratch::default()).expect("fit");
+        let off = f.axis_dir.dot(&a).abs().min(1.0).acos().to_degrees();
+        assert!(off < 1.0, "axis {off:.2}° off");
+        assert!((f.radius_m - r).abs() < 0.02 * r, "radius {} vs {r}", f.radius_m);
     }
 
     #[test]
