@@ -80,3 +80,31 @@ fn randomized_subset_has_no_wrong_answers() {
     let s = summarise(&records);
     assert!(s.wrong_ok == 0 && s.wrong_degraded == 0, "{} wrong ok, {} wrong degraded:\n{}", s.wrong_ok, s.wrong_degraded, failures(&records, false));
 }
+
+fn one(seed: u64) -> icesight::eval::random::SceneRecord {
+    let opts = RandomOptions { count: 1, first_seed: seed, preset: None, dump: None };
+    let r = run_random(&opts, |_| {}).expect("renders and measures").remove(0);
+    eprintln!("seed {seed} ({}): {:?} {:?} err {:+.2} mm σ {:.2} {:?}", r.summary, r.answer.quality, r.answer.reason, r.error_mm, r.answer.diameter_sigma_mm, r.verdict);
+    r
+}
+
+/// A bare stranded conductor in fog: a band between two strands fits a consistent "cylinder" in
+/// both images (strands are lines on the surface), 7.4 mm of a 26.3 mm conductor. Beyond one of
+/// its edges most textured windows still match at the conductor's range (more conductor), so it
+/// is no outline: no number (before the majority rule: ok, −19 mm, σ 0.34).
+#[test]
+fn a_band_between_strands_is_not_the_conductor() {
+    let r = one(21);
+    assert_ne!(r.verdict, Verdict::WrongOk);
+    assert_eq!(r.answer.quality, Quality::Invalid);
+}
+
+/// A lit upper limb nearly as bright as the sky: in one image the upper edge is found on the
+/// shading inside it. The other three silhouettes and the texture's range fix the cylinder, and
+/// the left-out edge lies inside its outline (before: invalid, inconsistent).
+#[test]
+fn one_silhouette_on_the_shading_inside_the_outline_is_left_out() {
+    let r = one(20);
+    assert_eq!(r.answer.quality, Quality::Ok, "{:?}", r.answer.reason);
+    assert!(r.error_mm.abs() < 1.0, "{:+.2} mm", r.error_mm);
+}

@@ -4,7 +4,7 @@
 use super::cylinder::{self, CylinderFit, FitFailure, FitScratch, TangentPlane};
 use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette};
 use super::locate::{Band, Gray, MAX_HYPOTHESES};
-use super::run::MeasureConfig;
+use super::run::{MeasureConfig, EDGE_FLOOR_PX};
 use super::texture::{correlate, outside_agreement, RectMatch, TextureParams, TextureScratch};
 use super::verify::{self, Checks, Failure, RangeAgreement, RangeParams, VerifyScratch};
 use super::workspace::Timings;
@@ -81,7 +81,7 @@ fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64
         // (biased by window foreshortening near the limbs) pull the radius; the systematic part
         // enters the reported uncertainty instead.
         let sigma_px = e.rms_px.max(0.02) / (e.points.len().max(1) as f64).sqrt();
-        let floor_px = e.systematic_px.max(super::run::EDGE_FLOOR_PX);
+        let floor_px = e.systematic_px.max(EDGE_FLOOR_PX);
         TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f, floor_m: floor_px * range_m / f, centre }
     })
 }
@@ -150,7 +150,8 @@ fn trace_inner(gl: &Gray, gr: &Gray, ((il, band_l), (ir, band_r)): ((usize, Band
     let outside = outside_agreement(gl, gr, &refined, rect.is_vertical(), &a.texture, &mut s.texture);
     times.texture_ms += ms(t2);
     a.stations = stations;
-    if outside.0 > 0.7 || outside.1 > 0.7 {
+    tracing::debug!(band_l = ?band_l, outside = ?outside, texture = a.texture.len(), "traced");
+    if outside.0 > MAX_OUTSIDE_AGREEMENT || outside.1 > MAX_OUTSIDE_AGREEMENT {
         // More conductor beyond a "silhouette": this band is only part of the conductor.
         return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
     }
@@ -243,12 +244,23 @@ pub(super) fn check(gl: &Gray, gr: &Gray, rect: &Rectifier, cfg: &MeasureConfig,
         let d0 = rect.disparity_at_px(fit.axis_point.z);
         let (d_min, d_max) = rect.disparity_range_px(cfg.min_distance_m, cfg.max_distance_m);
         let reach = (d_max - d0).max(d0 - d_min).clamp(4.0, MAX_RANGE_SEARCH_PX);
-        verify::range_agreement(gl, gr, &traced.refined, &fit, rect.p1(), rect.p2(), rect.is_vertical(), &RangeParams { search_px: reach, max_samples: RANGE_SAMPLES, band_fraction: 0.7 }, &mut s.verify)
+        let mut range = verify::range_agreement(gl, gr, &traced.refined, &fit, rect.p1(), rect.p2(), rect.is_vertical(), &RangeParams { search_px: reach, max_samples: RANGE_SAMPLES, band_fraction: 0.7 }, &mut s.verify);
+        // A line at angle φ to the epipolar lines moves across itself by d·sin φ: each camera's
+        // silhouettes, known to their systematic floor, fix d to that over sin φ.
+        let edge_px = |s: &Silhouette| s.a.systematic_px.max(s.b.systematic_px).max(EDGE_FLOOR_PX);
+        range.silhouette_sigma_px = edge_px(&a.sil_l).hypot(edge_px(&a.sil_r)) / across.max(1e-12);
+        range
     } else {
         RangeAgreement::default()
     };
     a.failure = a.checks.failure(3);
 }
+
+/// Largest share of the textured windows just beyond a silhouette that may match the other image
+/// at the conductor's own range. Beyond a true silhouette lies background at another range; where
+/// most windows (a majority, not a tuned level) still match, the "silhouette" is a line on the
+/// conductor (a strand, a shading boundary) and the band is part of it.
+pub const MAX_OUTSIDE_AGREEMENT: f64 = 0.5;
 
 /// Farthest disparity offset from the fitted one at which the range check looks for a second
 /// photo-consistency peak (px).

@@ -94,6 +94,7 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize, s
         let spread = (eig.eigenvalues[order[1]] - eig.eigenvalues[order[0]]).max(0.0);
         let sigma_n = planes.iter().map(|p| p.sigma_m.max(p.floor_m)).fold(0.0, f64::max);
         if let Some(k) = points_tilt(points, &a, &mid, spread, sigma_n, rhos, abs_res) {
+            tracing::debug!(a_planes = ?a.as_slice(), mid = ?mid.as_slice(), k, spread, sigma_n, "axis tilt");
             a = (a + mid * k).normalize();
         }
     }

@@ -220,7 +220,9 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
         if ws.attempts[i].failure.is_none() {
             break Some((i, fit));
         }
-        if ws.attempts[i].failure == Some(Failure::Inconsistent) {
+        // Only the first hypothesis tried (the widest) may leave a silhouette out: every further
+        // variant tried is one more chance for a wrong band to pass.
+        if first_failed.is_none() && ws.attempts[i].failure == Some(Failure::Inconsistent) {
             if let Some(fit) = without_one_edge(&gl, &gr, rect, extra, cfg, &mut ws.scratch, &mut ws.attempts[i], &mut details.timings) {
                 break Some((i, fit));
             }

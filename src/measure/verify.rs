@@ -63,6 +63,28 @@ pub struct RangeAgreement {
     pub second: f64,
     /// Half width of the peak at half its height (px); infinite for a plateau.
     pub half_width_px: f64,
+    /// The disparity uncertainty the silhouettes alone leave (px): their position uncertainty
+    /// over the sine of the angle between the conductor and the epipolar lines; infinite (or
+    /// zero when not set) where they run along them.
+    pub silhouette_sigma_px: f64,
+}
+
+impl RangeAgreement {
+    /// Whether the texture fixes the range: one sharp peak at the fitted disparity.
+    pub fn texture_fixes(&self) -> bool {
+        let peak_here = self.peak_offset_px.abs() <= (0.5 * self.half_width_px).max(1.0);
+        self.peak >= MIN_PEAK && peak_here && self.second < MAX_SECOND_PEAK_SHARE * self.peak && self.half_width_px.is_finite()
+    }
+
+    /// Whether the silhouettes settle what the texture leaves open: they fix the range on their
+    /// own (a conductor crossing the epipolar lines at an angle), and the texture's best match,
+    /// strong enough to count, lies at the fitted disparity within three of their σ, so its
+    /// plateau or second peak is told apart by them. Texture that says nothing (smooth ice)
+    /// settles nothing: the silhouettes alone could be those of a wrong band.
+    fn silhouettes_settle(&self) -> bool {
+        let fixed = self.silhouette_sigma_px > 0.0 && self.silhouette_sigma_px.is_finite();
+        fixed && self.peak >= MIN_PEAK && self.peak_offset_px.abs() <= (3.0 * self.silhouette_sigma_px).max(0.5 * self.half_width_px).max(1.0)
+    }
 }
 
 /// Both checks of one fitted hypothesis.
@@ -94,8 +116,7 @@ impl Checks {
             return Some(Failure::Inconsistent);
         }
         let r = &self.range;
-        let peak_here = r.peak_offset_px.abs() <= (0.5 * r.half_width_px).max(1.0);
-        if r.applies && !(r.peak >= MIN_PEAK && peak_here && r.second < MAX_SECOND_PEAK_SHARE * r.peak && r.half_width_px.is_finite()) {
+        if r.applies && !r.texture_fixes() && !r.silhouettes_settle() {
             return Some(Failure::AmbiguousRange);
         }
         None
@@ -103,9 +124,18 @@ impl Checks {
 
     /// The disparity uncertainty the range check leaves (px): where the images agree best a
     /// little away from the fitted disparity (within the peak), the range is not known better
-    /// than that offset.
+    /// than that offset; where the texture does not fix it, what the silhouettes leave.
     pub fn range_sigma_px(&self) -> f64 {
-        if self.range.applies && self.range.peak_offset_px.is_finite() { self.range.peak_offset_px.abs() } else { 0.0 }
+        let r = &self.range;
+        if !r.applies {
+            0.0
+        } else if r.texture_fixes() {
+            r.peak_offset_px.abs()
+        } else if r.silhouettes_settle() {
+            r.silhouette_sigma_px.max(r.peak_offset_px.abs())
+        } else {
+            f64::INFINITY
+        }
     }
 }
 
@@ -241,7 +271,7 @@ pub struct RangeParams {
 /// whole pixels near the fitted disparity and every second pixel farther out.
 #[allow(clippy::too_many_arguments)]
 pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>, vertical: bool, params: &RangeParams, s: &mut VerifyScratch) -> RangeAgreement {
-    let mut out = RangeAgreement { applies: true, samples: 0, peak: 0.0, peak_offset_px: f64::NAN, second: 0.0, half_width_px: f64::INFINITY };
+    let mut out = RangeAgreement { applies: true, samples: 0, peak: 0.0, peak_offset_px: f64::NAN, second: 0.0, silhouette_sigma_px: f64::INFINITY, half_width_px: f64::INFINITY };
     let VerifyScratch { samples, cells, blocks, profile } = s;
     samples.clear();
     let (f, fy, cx, cy) = (p1[(0, 0)], p1[(1, 1)], p1[(0, 2)], p1[(1, 2)]);
@@ -494,6 +524,26 @@ mod tests {
         let mut o = RangeAgreement { applies: true, ..Default::default() };
         summarise(&off, 10, &mut o);
         assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: o }.failure(4), Some(Failure::AmbiguousRange));
+        // Where the silhouettes fix the disparity to 1.5 px (a conductor across the epipolar
+        // lines), they settle a plateau or a second peak whose best match lies at the fit, and σ
+        // is theirs...
+        let with_sil = |mut r: RangeAgreement, sigma: f64| {
+            r.silhouette_sigma_px = sigma;
+            Checks { left: ok_sil(), right: ok_sil(), range: r }
+        };
+        assert_eq!(with_sil(p, 1.5).failure(4), None);
+        assert_eq!(with_sil(p, 1.5).range_sigma_px(), 1.5);
+        assert_eq!(with_sil(q, 1.5).failure(4), None);
+        // ... but not a best match beyond three of their σ,
+        assert_eq!(with_sil(o, 1.5).failure(4), Some(Failure::AmbiguousRange));
+        assert_eq!(with_sil(o, 2.0).failure(4), None, "5 px is within 3σ of 2 px");
+        // nor texture too weak to count (smooth ice: the silhouettes alone could be a wrong band's),
+        let weak = RangeAgreement { peak: 0.5 * MIN_PEAK, ..p };
+        assert_eq!(with_sil(weak, 1.5).failure(4), Some(Failure::AmbiguousRange));
+        // and silhouettes along the epipolar lines fix nothing.
+        assert_eq!(with_sil(p, f64::INFINITY).failure(4), Some(Failure::AmbiguousRange));
+        // A sharp peak at the fit keeps the texture's own σ.
+        assert_eq!(with_sil(r, 1.5).range_sigma_px(), r.peak_offset_px.abs());
     }
 
     /// Renders what the rectified pair of [`rig`] sees of the cylinder, textured by `tex(x along
