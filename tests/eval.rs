@@ -73,10 +73,10 @@ fn bad_folders_fail_per_pair_and_eval_goes_on() {
     let dirs: Vec<PathBuf> = vec![root.join("missing"), empty, junk, uniform, mismatch];
     let opts = EvalOptions { methods: Method::ALL.to_vec(), ..Default::default() };
     let report = eval::evaluate_dirs(&dirs, &opts).expect("eval runs");
-    assert_eq!(report.pairs.len(), 25);
+    assert_eq!(report.pairs.len(), 5 * Method::ALL.len());
     let failed: Vec<&str> = report.failures().map(|f| f.0).collect();
     for name in ["missing", "empty", "junk", "mismatch"] {
-        assert_eq!(failed.iter().filter(|&&f| f == name).count(), 5, "{name} should fail for every method: {failed:?}");
+        assert_eq!(failed.iter().filter(|&&f| f == name).count(), Method::ALL.len(), "{name} should fail for every method: {failed:?}");
     }
     for o in report.pairs.iter().filter(|o| o.pair == "uniform") {
         assert!(o.error.is_none(), "{:?}", o.error);

@@ -11,14 +11,14 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct MethodSet(pub Vec<Method>);
 
-/// Parses `orb|sift|orb2|paper|icesight|all`, or a comma-separated list.
+/// Parses `orb|sift|orb2|paper|icesight|general|all`, or a comma-separated list.
 pub fn parse_method_set(s: &str) -> Result<MethodSet, String> {
     if s == "all" {
         return Ok(MethodSet(Method::ALL.to_vec()));
     }
     let mut v = Vec::new();
     for name in s.split(',') {
-        let m = Method::ALL.into_iter().find(|m| m.name() == name.trim()).ok_or_else(|| format!("unknown method {name:?} (orb, sift, orb2, paper, icesight or all)"))?;
+        let m = Method::ALL.into_iter().find(|m| m.name() == name.trim()).ok_or_else(|| format!("unknown method {name:?} (orb, sift, orb2, paper, icesight, general or all)"))?;
         if !v.contains(&m) {
             v.push(m);
         }

@@ -20,7 +20,8 @@ pub struct MatchArgs {
     /// without --rectified it fits a fundamental matrix.
     #[arg(long)]
     pub calib: Option<PathBuf>,
-    /// Method: orb, sift, orb2, paper or icesight.
+    /// Method: orb, sift, orb2, paper, icesight or general (rectified pairs of general scenes:
+    /// use it with --rectified or --calib).
     #[arg(long, value_enum, default_value = "icesight")]
     pub method: Method,
     /// The input rows already correspond (a rectified pair): epipolar constraint, no rectification.
@@ -37,9 +38,17 @@ pub struct MatchArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Switch a stage on or off, e.g. `--stage msr=on --stage crop=off` (stages: preprocess,
-    /// enhance, msr, clahe, unsharp, wavelet, bilateral, guided, crop, features, matching, refine).
+    /// enhance, msr, clahe, unsharp, wavelet, bilateral, guided, crop, features, matching, refine,
+    /// and the checks of the `general` preset: mutual, uniqueness, subpixel, windows, consensus).
     #[arg(long = "stage", value_name = "NAME=on|off")]
     pub stages: Vec<String>,
+    /// Ground-truth left disparity (PFM, Middlebury convention x_right = x − d): also print
+    /// precision and recall of the kept matches at 2 px.
+    #[arg(long, value_name = "PFM")]
+    pub truth_disparity: Option<PathBuf>,
+    /// With --truth-disparity: the MiddEval3 mask (255 visible, 128 occluded, 0 unknown).
+    #[arg(long, value_name = "PNG", requires = "truth_disparity")]
+    pub truth_mask: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -105,6 +114,13 @@ pub fn run(args: &MatchArgs) -> Result<(), CliError> {
     };
     let res = pipe.run(&left, &right, &geom).map_err(|e| CliError::Input(e.to_string()))?;
     let kept: Vec<[f64; 4]> = res.kept().collect();
+    let score = match &args.truth_disparity {
+        Some(p) => {
+            let truth = crate::eval::DisparityTruth::load(p, args.truth_mask.as_deref()).map_err(|e| CliError::Input(e.to_string()))?;
+            Some(crate::eval::score(&res, &truth, crate::eval::TOLERANCE_PX))
+        }
+        None => None,
+    };
     if args.json {
         let timings: serde_json::Map<String, serde_json::Value> = res.timings.stages().iter().map(|(n, v)| (format!("{n}_ms"), serde_json::json!(v))).collect();
         let j = serde_json::json!({
@@ -118,6 +134,7 @@ pub fn run(args: &MatchArgs) -> Result<(), CliError> {
             "crop_left": res.crop_left,
             "crop_right": res.crop_right,
             "timings": timings,
+            "score": score,
         });
         println!("{j}");
     } else {
@@ -129,6 +146,9 @@ pub fn run(args: &MatchArgs) -> Result<(), CliError> {
         }
         let t: Vec<String> = res.timings.stages().iter().map(|(n, v)| format!("{n} {v:.2}")).collect();
         println!("stage times (ms): {}", t.join(", "));
+        if let Some(s) = score {
+            println!("against the truth (2 px): precision {:.3} ({} true, {} false, {} on unknown pixels), recall {:.3}", s.precision, s.tp, s.fp, s.unknown, s.recall);
+        }
     }
     Ok(())
 }

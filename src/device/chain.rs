@@ -64,7 +64,7 @@ impl Chain {
         };
         // Only the epipolar method matches on rectified images; the others fit their model to the
         // raw pair, as the paper does.
-        let rectifies = pipeline.is_some() && method.map_or(true, |m| m == Method::Icesight);
+        let rectifies = pipeline.is_some() && method.map_or(true, Method::rectifies);
         Ok(Chain { pipeline, rectifies, lanes: Lanes::new(1), result: MatchResult::default(), kept: Vec::new(), rect: Default::default(), grey: Default::default(), measure: Workspace::default(), details: Details::default(), timings: ChainTimings::default() })
     }
 

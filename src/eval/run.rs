@@ -89,7 +89,7 @@ pub fn load_scene(dir: &Path) -> Result<Pair, EvalError> {
 /// Runs one method's pipeline on a pair; `rect` is the pair's rectifier for `icesight`.
 pub fn evaluate_pair(pair: &Pair, method: Method, pipeline: &mut Pipeline, rect: Option<&Rectifier>, out: &mut MatchResult) -> PairOutcome {
     let geom = match (method, rect) {
-        (Method::Icesight, Some(r)) => Geometry::Calibrated(r),
+        (m, Some(r)) if m.rectifies() => Geometry::Calibrated(r),
         _ => Geometry::Raw,
     };
     let mut outcome = PairOutcome { pair: pair.name.clone(), method, score: PairScore::default(), timings: Timings::default(), error: None };
@@ -145,7 +145,7 @@ pub fn evaluate_dirs(dirs: &[PathBuf], opts: &EvalOptions) -> Result<EvalReport,
         let rect = pair.calib.as_ref().map(|c| Rectifier::new(c, pair.left.cols().max(0) as u32, pair.left.rows().max(0) as u32));
         for (m, pipe) in pipes.iter_mut() {
             let r = match (&rect, *m) {
-                (Some(Err(e)), Method::Icesight) => {
+                (Some(Err(e)), mm) if mm.rectifies() => {
                     outcomes.push(PairOutcome { pair: pair.name.clone(), method: *m, score: PairScore::default(), timings: Timings::default(), error: Some(format!("rectification: {e}")) });
                     continue;
                 }

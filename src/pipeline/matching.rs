@@ -17,7 +17,10 @@ pub struct MatchConfig {
     pub enabled: bool,
     /// Lowe's ratio ρ: keep a match when best < ρ · second best. Default 0.75 (the paper's).
     pub ratio: f32,
-    /// Keep only mutual best matches. Default false.
+    /// Keep only mutual best matches (left–right consistency): the right point's own best
+    /// partner among the left points it can pair with (in the band on rectified pairs) must be
+    /// this left point. An occluded left point matches the right image of a visible one, which
+    /// is that one's better partner. Default false (the `general` preset: true).
     pub cross_check: bool,
     /// On rectified pairs, search only the epipolar band (icesight). Default true.
     pub guided: bool,
@@ -173,6 +176,7 @@ pub struct Matcher {
     window: Vec<Option<(f64, f64)>>,
     right_pts: Vec<(f32, f32)>,
     taken: Vec<bool>,
+    right_best: Vec<(f32, u32)>,
 }
 
 impl Matcher {
@@ -273,7 +277,10 @@ impl Matcher {
         if kl.is_empty() || kr.is_empty() || dl.rows() as usize != kl.len() || dr.rows() as usize != kr.len() {
             return Ok(());
         }
-        let Matcher { order, cands, window: windows, right_pts: pr, .. } = self;
+        let Matcher { order, cands, window: windows, right_pts: pr, right_best, .. } = self;
+        let first_out = out.len();
+        right_best.clear();
+        right_best.resize(kr.len(), (f32::INFINITY, u32::MAX));
         pr.clear();
         pr.extend(kr.iter().map(|k| (k.pt().x, k.pt().y)));
         // Right points sorted by their across-baseline coordinate v for a band lookup.
@@ -311,6 +318,10 @@ impl Matcher {
                 }
                 let d = if binary { hamming(dl.at_row::<u8>(i as i32)?, dr.at_row::<u8>(ju as i32)?) } else { l2(dl.at_row::<f32>(i as i32)?, dr.at_row::<f32>(ju as i32)?) };
                 cands.push((d, j));
+                // The band relation is symmetric, so the pairs seen here are every right point's candidates too.
+                if d < right_best[ju].0 {
+                    right_best[ju] = (d, i as u32);
+                }
             }
             let fill = |out: &mut Vec<Tentative>| {
                 if let (true, Some((a, b))) = (cfg.fill, window) {
@@ -341,6 +352,18 @@ impl Matcher {
             } else {
                 fill(out);
             }
+        }
+        if cfg.cross_check {
+            // In place (no allocation): keep this kind's matches whose right point agrees.
+            let mut kept = first_out;
+            for k in first_out..out.len() {
+                let m = out[k];
+                if m.right == NO_KEYPOINT || right_best.get((m.right - off_r) as usize).is_some_and(|&(_, i)| i + off_l == m.left) {
+                    out[kept] = m;
+                    kept += 1;
+                }
+            }
+            out.truncate(kept);
         }
         Ok(())
     }

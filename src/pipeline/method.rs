@@ -7,6 +7,10 @@
 //! inside), CLAHE + wavelet on the crop only, SIFT, ratio-test matching in the epipolar band, a
 //! second pass in a disparity window propagated from the first, sub-pixel correlation along the
 //! epipolar line, neighbour-consistency of disparity; a fundamental matrix on raw pairs.
+//! `general`: rectified pairs that are not a conductor view (no crop, s = 1, SIFT in the epipolar
+//! band) with the stages that make kept matches right: mutual best match, uniqueness of the
+//! correlation peak along the epipolar line, sub-pixel refinement, agreement of off-centre
+//! windows (depth edges), neighbour disparity consensus.
 
 use super::crop::{CropConfig, Cropper};
 use super::enhance::{EnhanceConfig, Enhancer};
@@ -36,11 +40,14 @@ pub enum Method {
     Paper,
     /// icesight's default (epipolar geometry).
     Icesight,
+    /// Rectified pairs of general scenes (no conductor): full frame, epipolar band, mutual best
+    /// match, correlation uniqueness, sub-pixel refinement, off-centre windows, disparity consensus.
+    General,
 }
 
 impl Method {
     /// Every method, in table order.
-    pub const ALL: [Method; 5] = [Method::Orb, Method::Sift, Method::Orb2, Method::Paper, Method::Icesight];
+    pub const ALL: [Method; 6] = [Method::Orb, Method::Sift, Method::Orb2, Method::Paper, Method::Icesight, Method::General];
 
     /// The command-line name.
     pub fn name(self) -> &'static str {
@@ -50,7 +57,14 @@ impl Method {
             Method::Orb2 => "orb2",
             Method::Paper => "paper",
             Method::Icesight => "icesight",
+            Method::General => "general",
         }
+    }
+
+    /// True when the method matches on rectified images (rows correspond) when a calibration
+    /// is given; the others fit their model to the raw pair, as the paper does.
+    pub fn rectifies(self) -> bool {
+        matches!(self, Method::Icesight | Method::General)
     }
 }
 
@@ -87,8 +101,15 @@ impl Default for PipelineConfig {
     }
 }
 
+/// The `general` preset's correlation uniqueness ratio (see [`RefineConfig::uniqueness`]).
+pub const GENERAL_UNIQUENESS: f64 = 0.75;
+
+/// The `general` preset's off-centre window agreement (px, see [`RefineConfig::windows_agree_px`]):
+/// issue 3's 2 px, the accuracy a match is judged correct by.
+pub const GENERAL_WINDOWS_AGREE_PX: f64 = 2.0;
+
 /// Names accepted by [`PipelineConfig::set_stage`].
-pub const STAGE_NAMES: [&str; 12] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine"];
+pub const STAGE_NAMES: [&str; 17] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine", "mutual", "uniqueness", "subpixel", "consensus", "windows"];
 
 impl PipelineConfig {
     /// The settings of a named method. The stage structs' defaults are icesight's choices; the
@@ -126,6 +147,17 @@ impl PipelineConfig {
                 refine: RefineConfig::default(),
                 crop_first: true,
             },
+            Method::General => PipelineConfig {
+                preprocess: PreprocessConfig { scale: 1.0, ..PreprocessConfig::default() },
+                enhance: EnhanceConfig { enabled: false, ..EnhanceConfig::default() },
+                crop: CropConfig { enabled: false, ..CropConfig::default() },
+                features: FeatureConfig { max_per_image: 4000, ..FeatureConfig::default() },
+                // No propagation or fill: they predict a disparity from the neighbours, which holds
+                // on one conductor and excludes true partners across the depth edges of a scene.
+                matching: MatchConfig { cross_check: true, propagate: false, fill: false, ..MatchConfig::default() },
+                refine: RefineConfig { uniqueness: GENERAL_UNIQUENESS, windows_agree_px: GENERAL_WINDOWS_AGREE_PX, ..RefineConfig::default() },
+                crop_first: true,
+            },
         }
     }
 
@@ -155,10 +187,26 @@ impl PipelineConfig {
             "features" => &mut self.features.enabled,
             "matching" => &mut self.matching.enabled,
             "refine" => &mut self.refine.enabled,
+            "mutual" => &mut self.matching.cross_check,
+            "subpixel" => &mut self.refine.subpixel,
+            "uniqueness" | "consensus" | "windows" => {
+                let (field, default) = match name {
+                    "uniqueness" => (&mut self.refine.uniqueness, GENERAL_UNIQUENESS),
+                    "windows" => (&mut self.refine.windows_agree_px, GENERAL_WINDOWS_AGREE_PX),
+                    _ => (&mut self.refine.consistency_px, RefineConfig::default().consistency_px),
+                };
+                // A switched-on stage with no value takes the general preset's.
+                *field = match (on, *field > 0.0) {
+                    (false, _) => 0.0,
+                    (true, true) => *field,
+                    (true, false) => default,
+                };
+                return Ok(());
+            }
             _ => return Err(PipelineError::Config { field: "stage", message: format!("unknown stage {name:?}; known: {}", STAGE_NAMES.join(", ")) }),
         };
         *flag = on;
-        if on && !matches!(name, "preprocess" | "crop" | "features" | "matching" | "refine") {
+        if on && !matches!(name, "preprocess" | "crop" | "features" | "matching" | "refine" | "mutual" | "subpixel") {
             e.enabled = true;
         }
         Ok(())

@@ -90,6 +90,20 @@ pub struct RefineConfig {
     /// peak (texture running along the epipolar line) cannot locate the match. Default 0.005
     /// (on the lab suite: 0.01 trades 4 points of recall for 1 of precision).
     pub min_peak_curvature: f64,
+    /// Uniqueness of the correlation peak along the whole epipolar line (the disparity range):
+    /// with ρ₁ the peak and ρ₂ the best other local maximum more than `search_px` from it, keep
+    /// the match when √((1 − ρ₁)/(1 − ρ₂)) < this. For zero-mean unit-norm patches
+    /// ‖a − b‖² = 2n(1 − ρ), so this is Lowe's ratio test on patch distances; the `general`
+    /// preset uses Lowe's 0.75. 0 disables (default): the conductor's texture repeats along it.
+    pub uniqueness: f64,
+    /// Off-centre windows (Fusiello, Roberto & Trucco 1997, "Efficient stereo with multiple
+    /// windowing"): the four correlation patches that have the key point at the middle of an
+    /// edge (shifted by `patch_half_px` left, right, up, down) are each matched over the whole
+    /// disparity range; a match is dropped when one whose peak reaches `min_ncc` lands more than
+    /// `windows_agree_px` from it. Near a depth edge the centred patch and the descriptor see
+    /// the nearer surface and take its disparity for a point of the farther one; a patch that
+    /// lies on one side of the edge does not. 0 disables (default).
+    pub windows_agree_px: f64,
 }
 
 impl Default for RefineConfig {
@@ -115,6 +129,8 @@ impl Default for RefineConfig {
             fill_search_px: 8,
             fill_min_ncc: 0.8,
             min_peak_curvature: 0.005,
+            uniqueness: 0.0,
+            windows_agree_px: 0.0,
         }
     }
 }
@@ -142,7 +158,9 @@ impl RefineConfig {
         check_range("refine.min_ncc", self.min_ncc, -1.0, 1.0)?;
         check_range("refine.fill_search_px", self.fill_search_px as f64, 1.0, 64.0)?;
         check_range("refine.fill_min_ncc", self.fill_min_ncc, -1.0, 1.0)?;
-        check_range("refine.min_peak_curvature", self.min_peak_curvature, 0.0, 4.0)
+        check_range("refine.min_peak_curvature", self.min_peak_curvature, 0.0, 4.0)?;
+        check_range("refine.uniqueness", self.uniqueness, 0.0, 1.0)?;
+        check_range("refine.windows_agree_px", self.windows_agree_px, 0.0, 100.0)
     }
 }
 
@@ -388,12 +406,79 @@ fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f
             *rp = (f32::NAN, f32::NAN);
             continue;
         }
+        let d_peak = d0 + best_k as i64 - r;
+        if cfg.uniqueness > 0.0 && !is_weak && !unique(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best) {
+            *rp = (f32::NAN, f32::NAN);
+            continue;
+        }
+        if cfg.windows_agree_px > 0.0 && !is_weak && !windows_agree(cfg, band, (a, b), (w, h), (lx, ly), d_peak) {
+            *rp = (f32::NAN, f32::NAN);
+            continue;
+        }
         let frac = if den.abs() > 1e-12 { (0.5 * (s0 - s2) / den).clamp(-0.5, 0.5) } else { 0.0 };
         // Disparity of the integer left pixel, applied at the key point's exact position.
-        let d = (d0 + best_k as i64 - r) as f64 + frac;
+        let d = d_peak as f64 + frac;
         *rp = if band.vertical { (l.0, (l.1 as f64 - d) as f32) } else { ((l.0 as f64 - d) as f32, l.1) };
     }
     Ok(())
+}
+
+/// The uniqueness test of [`RefineConfig::uniqueness`]: scans the NCC of the left patch at
+/// `(lx, ly)` over every integer disparity of the band and compares the peak `best` (at `d_peak`)
+/// with the best other local maximum farther than `search_px` from it.
+fn unique(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (lx, ly): (i64, i64), d_peak: i64, best: f64) -> bool {
+    let ph = cfg.patch_half_px as i64;
+    let along = if band.vertical { h } else { w } as f64;
+    let lo = band.min_disp.max(-along).floor() as i64;
+    let hi = band.max_disp.min(along).ceil() as i64;
+    let at = |d: i64| {
+        let c = if band.vertical { (lx, ly - d) } else { (lx - d, ly) };
+        ncc(a, b, w, h, (lx, ly), c, ph).unwrap_or(f64::NEG_INFINITY)
+    };
+    let (mut prev, mut cur) = (f64::NEG_INFINITY, at(lo));
+    let mut second = f64::NEG_INFINITY;
+    for d in lo..=hi {
+        let next = if d < hi { at(d + 1) } else { f64::NEG_INFINITY };
+        if (d - d_peak).abs() > cfg.search_px as i64 && cur >= prev && cur >= next && cur > second {
+            second = cur;
+        }
+        (prev, cur) = (cur, next);
+    }
+    if !second.is_finite() {
+        return true;
+    }
+    if second >= best {
+        return false;
+    }
+    ((1.0 - best).max(0.0) / (1.0 - second).max(1e-12)).sqrt() < cfg.uniqueness
+}
+
+/// The best integer disparity over the band of the left patch centred at `(x, y)`, with its
+/// NCC; `None` when the patch leaves the image or is flat everywhere.
+fn best_over_band(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (x, y): (i64, i64)) -> Option<(i64, f64)> {
+    let along = if band.vertical { h } else { w } as f64;
+    let lo = band.min_disp.max(-along).floor() as i64;
+    let hi = band.max_disp.min(along).ceil() as i64;
+    let mut best: Option<(i64, f64)> = None;
+    for d in lo..=hi {
+        let c = if band.vertical { (x, y - d) } else { (x - d, y) };
+        if let Some(v) = ncc(a, b, w, h, (x, y), c, cfg.patch_half_px as i64) {
+            if best.map_or(true, |(_, bv)| v > bv) {
+                best = Some((d, v));
+            }
+        }
+    }
+    best
+}
+
+/// The off-centre window test of [`RefineConfig::windows_agree_px`] for the match of left
+/// pixel `(lx, ly)` at integer disparity `d_peak`.
+fn windows_agree(cfg: &RefineConfig, band: &Band, img: (&[u8], &[u8]), size: (usize, usize), (lx, ly): (i64, i64), d_peak: i64) -> bool {
+    let ph = cfg.patch_half_px as i64;
+    [(-ph, 0), (ph, 0), (0, -ph), (0, ph)].into_iter().all(|(dx, dy)| match best_over_band(cfg, band, img, size, (lx + dx, ly + dy)) {
+        Some((d, v)) if v >= cfg.min_ncc => ((d - d_peak).abs() as f64) <= cfg.windows_agree_px,
+        _ => true,
+    })
 }
 
 #[cfg(test)]
