@@ -113,6 +113,44 @@ fn middlebury_rectified_precision_at_least_0_9() {
     assert!(pooled >= 0.9, "pooled precision over the five pairs {pooled:.3} < 0.9");
 }
 
+/// The pipeline's pooled precision on the five pairs, with the per-pair (name, kept, precision, ms).
+fn middlebury_run(data: &Path, cfg: PipelineConfig) -> (f64, Vec<(&'static str, usize, f64, f64)>) {
+    let mut pipe = Pipeline::new(cfg).unwrap();
+    let (mut tp, mut judged, mut rows) = (0, 0, Vec::new());
+    for scene in ["Adirondack", "ArtL", "Motorcycle", "Piano", "Pipes"] {
+        let d = data.join("middlebury").join(scene);
+        let truth = DisparityTruth::load(&d.join("disp0GT.pfm"), Some(&d.join("mask0nocc.png"))).unwrap();
+        let res = pipe.run(&read(&d.join("im0.png")), &read(&d.join("im1.png")), &Geometry::rectified(ndisp(&d.join("calib.txt")))).unwrap();
+        let s = score(&res, &truth, TOLERANCE_PX);
+        (tp, judged) = (tp + s.tp, judged + s.tp + s.fp);
+        rows.push((scene, s.kept, s.precision, res.timings.total_ms));
+    }
+    (tp as f64 / judged.max(1) as f64, rows)
+}
+
+/// Issue 16's target for the `general` preset: pooled precision ≥ 0.95 at 2 px on the five
+/// Middlebury pairs with ≥ 150 kept matches on each; plain OpenCV SIFT + ratio + same row printed
+/// beside it (`cargo test --release --test tests pipeline::middlebury_general -- --nocapture`).
+#[test]
+fn middlebury_general_precision_0_95_with_150_kept_per_pair() {
+    let Some(data) = crate::common::shared_data("middlebury_general_precision_0_95_with_150_kept_per_pair") else { return };
+    // The baseline: OpenCV's SIFT, brute force with Lowe's 0.75 over the whole right image,
+    // then the same row (|Δy| ≤ 1.5 px) and 0 ≤ d ≤ ndisp; nothing else.
+    let mut base = PipelineConfig::preset(Method::Sift);
+    base.refine.model = icesight::pipeline::refine::Model::Epipolar;
+    (base.refine.consistency_px, base.refine.subpixel) = (0.0, false);
+    let (base_pooled, base_rows) = middlebury_run(&data, base);
+    let (pooled, rows) = middlebury_run(&data, PipelineConfig::preset(Method::General));
+    for ((scene, kept, p, ms), (_, bk, bp, bms)) in rows.iter().zip(&base_rows) {
+        println!("middlebury {scene:<11} general: kept {kept:>5}, precision {p:.3}, {ms:>6.0} ms | sift+ratio+row: kept {bk:>4}, precision {bp:.3}, {bms:>5.0} ms");
+    }
+    println!("middlebury pooled precision: general {pooled:.3}, sift+ratio+row {base_pooled:.3}");
+    for (scene, kept, _, _) in &rows {
+        assert!(*kept >= 150, "{scene}: only {kept} matches kept (target ≥ 150)");
+    }
+    assert!(pooled >= 0.95, "pooled precision {pooled:.3} < 0.95");
+}
+
 #[test]
 #[ignore = "exploration: cargo test --release --test tests pipeline::middlebury_variants -- --ignored --nocapture"]
 fn middlebury_variants() {

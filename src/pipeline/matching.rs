@@ -414,6 +414,43 @@ mod tests {
         assert_eq!(out.iter().map(|t| (t.left, t.right)).collect::<Vec<_>>(), vec![(0, 1)]);
     }
 
+    /// 32-byte descriptor with the given bits set.
+    fn bits(set: impl IntoIterator<Item = usize>) -> [u8; 32] {
+        let mut d = [0u8; 32];
+        for b in set {
+            d[b / 8] |= 1 << (b % 8);
+        }
+        d
+    }
+
+    fn orb_set(points: &[(f32, f32)], desc: &[[u8; 32]]) -> FeatureSet {
+        let mut s = FeatureSet::default();
+        s.orb_desc = Mat::from_slice_2d(desc).unwrap();
+        for &(x, y) in points {
+            s.orb_kp.push(opencv::core::KeyPoint::new_coords(x, y, 7.0, -1.0, 0.0, 0, -1).unwrap());
+        }
+        s
+    }
+
+    #[test]
+    fn mutual_best_match_rejects_an_occluded_point_that_takes_a_visible_ones_partner() {
+        // R0 is the true partner of L0, which sits in a repeated pattern (R0 and R2 both 4–5
+        // bits away), so L0's own ratio test fails. L1 (occluded: no partner) resembles R0 at
+        // 8 bits and passes its ratio test against R2 (17 bits); nothing else claims R0, so the
+        // right-side uniqueness keeps L1 → R0. R0's own best left partner is L0: left–right
+        // consistency rejects it.
+        let l = orb_set(&[(50.0, 10.0), (45.0, 10.0)], &[bits(0..4), bits(100..108)]);
+        let r = orb_set(&[(30.0, 10.0), (28.0, 10.0), (20.0, 10.0)], &[bits([]), bits(0..9), bits(0..256)]);
+        let band = Band { half_px: 2.0, min_disp: 0.0, max_disp: 100.0, vertical: false };
+        let mut m = Matcher::default();
+        let mut out = Vec::new();
+        let cfg = MatchConfig { propagate: false, fill: false, ..MatchConfig::default() };
+        m.match_band(&cfg, &band, &l, &r, &mut out).unwrap();
+        assert_eq!(out.iter().map(|t| (t.left, t.right)).collect::<Vec<_>>(), vec![(1, 0)], "without the check the occluded point keeps R0");
+        m.match_band(&MatchConfig { cross_check: true, ..cfg }, &band, &l, &r, &mut out).unwrap();
+        assert!(out.is_empty(), "mutual best match must reject L1 → R0: {out:?}");
+    }
+
     #[test]
     fn band_admits_rows_and_disparity() {
         let b = Band { half_px: 1.0, min_disp: 2.0, max_disp: 10.0, vertical: false };

@@ -209,10 +209,11 @@ impl Refiner {
             (Model::Epipolar, Some(b)) => {
                 let b = Band { half_px: cfg.row_tol_px * scale, ..*b };
                 let mut confirmed = false;
-                if let (true, Some((li, ri))) = (cfg.subpixel, images) {
+                let correlate = cfg.subpixel || cfg.uniqueness > 0.0 || cfg.windows_agree_px > 0.0;
+                if let (true, Some((li, ri))) = (correlate, images) {
                     if li.typ() == opencv::core::CV_8UC1 && ri.typ() == opencv::core::CV_8UC1 {
                         subpixel(cfg, &b, li, ri, left, right, weak, &mut self.scores)?;
-                        confirmed = true;
+                        confirmed = cfg.subpixel;
                     }
                 }
                 if !confirmed {
@@ -371,7 +372,9 @@ fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by):
 
 /// Moves each right point to the correlation peak along the epipolar line through its left
 /// point (sub-pixel by a parabola through the peak and its neighbours); NaN when the peak is
-/// below `min_ncc` or at the search border. `scores` is scratch space.
+/// below `min_ncc` or at the search border, or when the peak fails the uniqueness or the
+/// off-centre window test (when on). With `subpixel` off only those two tests run and the point
+/// stays where the descriptor put it. `scores` is scratch space.
 #[allow(clippy::too_many_arguments)]
 fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool], scores: &mut Vec<f64>) -> Result<(), PipelineError> {
     let (w, h) = (li.cols() as usize, li.rows() as usize);
@@ -396,17 +399,25 @@ fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f
             scores.push(ncc(a, b, w, h, (lx, ly), c, ph).unwrap_or(f64::NEG_INFINITY));
         }
         let (best_k, best) = scores.iter().enumerate().fold((0, f64::NEG_INFINITY), |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc });
-        if best < min_ncc || best_k == 0 || best_k == scores.len() - 1 {
-            *rp = (f32::NAN, f32::NAN);
-            continue;
-        }
-        let (s0, s1, s2) = (scores[best_k - 1], best, scores[best_k + 1]);
-        let den = s0 - 2.0 * s1 + s2;
-        if -den < cfg.min_peak_curvature {
-            *rp = (f32::NAN, f32::NAN);
-            continue;
-        }
         let d_peak = d0 + best_k as i64 - r;
+        // With `subpixel` off the checks below still run on the peak, but the point stays put.
+        let mut frac = 0.0;
+        if cfg.subpixel {
+            if best < min_ncc || best_k == 0 || best_k == scores.len() - 1 {
+                *rp = (f32::NAN, f32::NAN);
+                continue;
+            }
+            let (s0, s1, s2) = (scores[best_k - 1], best, scores[best_k + 1]);
+            let den = s0 - 2.0 * s1 + s2;
+            if -den < cfg.min_peak_curvature {
+                *rp = (f32::NAN, f32::NAN);
+                continue;
+            }
+            frac = if den.abs() > 1e-12 { (0.5 * (s0 - s2) / den).clamp(-0.5, 0.5) } else { 0.0 };
+        } else if !best.is_finite() {
+            *rp = (f32::NAN, f32::NAN);
+            continue;
+        }
         if cfg.uniqueness > 0.0 && !is_weak && !unique(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best) {
             *rp = (f32::NAN, f32::NAN);
             continue;
@@ -415,7 +426,9 @@ fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f
             *rp = (f32::NAN, f32::NAN);
             continue;
         }
-        let frac = if den.abs() > 1e-12 { (0.5 * (s0 - s2) / den).clamp(-0.5, 0.5) } else { 0.0 };
+        if !cfg.subpixel {
+            continue;
+        }
         // Disparity of the integer left pixel, applied at the key point's exact position.
         let d = d_peak as f64 + frac;
         *rp = if band.vertical { (l.0, (l.1 as f64 - d) as f32) } else { ((l.0 as f64 - d) as f32, l.1) };
@@ -557,6 +570,114 @@ mod tests {
             assert!(mean < 0.35 && max < 0.75, "patch {half}: mean {mean} max {max} px");
             assert!(l.iter().zip(&r).all(|(a, b)| a.1 == b.1), "the right point must move onto the left row");
         }
+    }
+
+    /// A grey image from a function of (x, y).
+    fn image(w: i32, h: i32, f: impl Fn(i32, i32) -> f64) -> Mat {
+        let mut m = Mat::new_rows_cols_with_default(h, w, opencv::core::CV_8UC1, opencv::core::Scalar::all(0.0)).unwrap();
+        for y in 0..h {
+            for x in 0..w {
+                *m.at_2d_mut::<u8>(y, x).unwrap() = f(x, y).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        m
+    }
+
+    /// A smooth random texture (3×3 box-averaged uniform noise) of mean 128 and the given
+    /// amplitude, as a function over a `w`×`h` grid (clamped outside).
+    fn noise(w: i32, h: i32, seed: u64, amp: f64) -> impl Fn(i32, i32) -> f64 {
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let raw: Vec<f64> = (0..w * h)
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((state >> 33) as f64 / (1u64 << 31) as f64) * 2.0 - 1.0
+            })
+            .collect();
+        let at = move |x: i32, y: i32| raw[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+        move |x, y| {
+            let s: f64 = (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))).map(|(dx, dy)| at(x + dx, y + dy)).sum();
+            128.0 + amp * s / 9.0 * 2.0
+        }
+    }
+
+    /// Runs the epipolar refinement on a pair with matches given at `(x, y, disparity)`;
+    /// returns the kept flags and the refined right points.
+    fn refine_on(cfg: &RefineConfig, l: &Mat, r: &Mat, pts: &[(f32, f32, f32)]) -> (Vec<bool>, Vec<(f32, f32)>) {
+        let band = Band { half_px: 2.0, min_disp: 0.0, max_disp: 60.0, vertical: false };
+        let left: Vec<(f32, f32)> = pts.iter().map(|p| (p.0, p.1)).collect();
+        let mut right: Vec<(f32, f32)> = pts.iter().map(|p| (p.0 - p.2, p.1)).collect();
+        let mut inl = Vec::new();
+        Refiner::default().refine(cfg, Some(&band), 1.0, Some((l, r)), &left, &mut right, &[], &mut inl).unwrap();
+        (inl, right)
+    }
+
+    #[test]
+    fn uniqueness_rejects_a_repeated_texture_and_keeps_a_random_one() {
+        // Right = left shifted by 20 px. Stripes of period 16 px: the correlation peaks at
+        // 4, 20, 36 and 52 px are equal, so the right one cannot be told from the others.
+        let cfg = RefineConfig { uniqueness: 0.75, consistency_px: 0.0, min_peak_curvature: 0.0, ..RefineConfig::default() };
+        let pts: Vec<(f32, f32, f32)> = (0..13).map(|i| (80.0 + 10.0 * i as f32, 40.0, 20.0)).collect();
+        let stripes = |x: i32, y: i32| 128.0 + 80.0 * (std::f64::consts::TAU * x as f64 / 16.0).sin() + 20.0 * (y as f64 / 5.0).sin();
+        let (l, r) = (image(260, 80, stripes), image(260, 80, |x, y| stripes(x + 20, y)));
+        let (without, _) = refine_on(&RefineConfig { uniqueness: 0.0, ..cfg.clone() }, &l, &r, &pts);
+        assert!(without.iter().all(|&k| k), "the local correlation alone accepts the stripes: {without:?}");
+        let (with, _) = refine_on(&cfg, &l, &r, &pts);
+        assert!(with.iter().all(|&k| !k), "uniqueness must reject every match on the repeated texture: {with:?}");
+        let tex = noise(300, 80, 7, 60.0);
+        let (l, r) = (image(260, 80, &tex), image(260, 80, |x, y| tex(x + 20, y)));
+        let (kept, right) = refine_on(&cfg, &l, &r, &pts);
+        assert!(kept.iter().all(|&k| k), "a random texture is unique: {kept:?}");
+        assert!(pts.iter().zip(&right).all(|(p, q)| (p.0 - q.0 - 20.0).abs() < 0.5));
+    }
+
+    #[test]
+    fn consensus_rejects_matches_one_period_off_on_a_repeated_texture() {
+        // A repeated texture of period 16 px fools the descriptor for 5 of 45 points on one
+        // surface at disparity 30: they land one period off (14 or 46 px).
+        let (mut l, mut r) = (Vec::new(), Vec::new());
+        for i in 0..45 {
+            let (x, y) = (100.0 + 9.0 * (i % 15) as f32, 150.0 + 11.0 * (i / 15) as f32);
+            let d = match i {
+                7 | 22 | 37 => 46.0,
+                12 | 30 => 14.0,
+                _ => 30.0,
+            };
+            l.push((x, y));
+            r.push((x - d, y));
+        }
+        let band = Band { half_px: 2.0, min_disp: 0.0, max_disp: 60.0, vertical: false };
+        let mut inl = Vec::new();
+        let cfg = RefineConfig { subpixel: false, ..RefineConfig::default() };
+        Refiner::default().refine(&RefineConfig { consistency_px: 0.0, ..cfg.clone() }, Some(&band), 1.0, None, &l, &mut r.clone(), &[], &mut inl).unwrap();
+        assert!(inl.iter().all(|&k| k), "without the consensus every match is in the band");
+        Refiner::default().refine(&cfg, Some(&band), 1.0, None, &l, &mut r, &[], &mut inl).unwrap();
+        let wrong = [7, 12, 22, 30, 37];
+        for (i, &k) in inl.iter().enumerate() {
+            assert_eq!(k, !wrong.contains(&i), "match {i}");
+        }
+    }
+
+    #[test]
+    fn off_centre_windows_reject_the_nearer_surfaces_disparity_at_a_depth_edge() {
+        // A high-contrast foreground band (left x 100..160) at disparity 30 before a faint
+        // background at disparity 10. Just right of the band's edge the background is visible
+        // in both images, but a centred 15×15 patch there is dominated by the foreground
+        // columns and peaks at the foreground's disparity (the classic fattening); a match
+        // given there at 30 px survives the centred correlation. The window shifted away from
+        // the edge lies on the background alone and finds 10 px.
+        let (fg, bg) = (noise(400, 80, 3, 100.0), noise(400, 80, 5, 12.0));
+        let left = image(300, 80, |x, y| if (100..160).contains(&x) { fg(x, y) } else { bg(x, y) });
+        let right = image(300, 80, |x, y| if (100..160).contains(&(x + 30)) { fg(x + 30, y) } else { bg(x + 10, y) });
+        let edge: Vec<(f32, f32, f32)> = [162.0, 163.0].iter().flat_map(|&x| [30.0, 40.0, 50.0].map(|y| (x, y, 30.0))).collect();
+        let interior = [(125.0, 40.0, 30.0), (135.0, 40.0, 30.0), (220.0, 40.0, 10.0), (240.0, 40.0, 10.0)];
+        let pts: Vec<(f32, f32, f32)> = edge.iter().chain(&interior).copied().collect();
+        let cfg = RefineConfig { consistency_px: 0.0, min_peak_curvature: 0.0, ..RefineConfig::default() };
+        let (without, right_pts) = refine_on(&cfg, &left, &right, &pts);
+        assert!(without.iter().all(|&k| k), "the centred patch accepts every match: {without:?}");
+        assert!(edge.iter().zip(&right_pts).all(|(p, q)| (p.0 - q.0 - 30.0).abs() < 1.0), "and keeps the edge points at the foreground's disparity");
+        let (with, _) = refine_on(&RefineConfig { windows_agree_px: 2.0, ..cfg }, &left, &right, &pts);
+        assert!(with[..edge.len()].iter().all(|&k| !k), "the off-centre windows must reject the edge points: {with:?}");
+        assert!(with[edge.len()..].iter().all(|&k| k), "and keep the points inside either surface: {with:?}");
     }
 
     #[test]
