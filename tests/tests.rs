@@ -22,5 +22,6 @@ mod props;
 mod random;
 mod soak_faults;
 mod stereo;
+mod surface;
 mod readme;
 mod synth;

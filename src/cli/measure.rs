@@ -168,6 +168,9 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
             o.insert("matches".into(), serde_json::json!(matches));
             o.insert("texture_matches".into(), serde_json::json!(texture));
             o.insert("checks".into(), serde_json::json!(details.checks));
+            // Of the key-point matches inside the reported band: on the fitted surface (joined
+            // the fit) and off it (not used).
+            o.insert("key_point_matches".into(), serde_json::json!({ "verified": details.matches_verified, "rejected": details.matches_rejected }));
         }
         println!("{v}");
     } else {

@@ -5,6 +5,7 @@ use super::cylinder::{self, CylinderFit, FitFailure, FitScratch, TangentPlane};
 use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette};
 use super::locate::{Band, Gray, MAX_HYPOTHESES};
 use super::run::MeasureConfig;
+use super::surface;
 use super::texture::{correlate, outside_agreement, RectMatch, TextureParams, TextureScratch};
 use super::verify::{self, Checks, Failure, RangeAgreement, RangeParams, VerifyScratch};
 use super::workspace::Timings;
@@ -29,6 +30,11 @@ pub(super) struct Attempt {
     /// lies inside the outline the other three and the points give is a shading boundary on the
     /// conductor, not its outline (see [`check`]).
     pub dropped: Option<(usize, usize)>,
+    /// Key-point matches inside the band on the fitted surface (joined the fit) and off it
+    /// (left out; see [`super::surface`]).
+    pub extra_verified: usize,
+    /// See `extra_verified`.
+    pub extra_rejected: usize,
     /// What [`trace`] left for [`fit`]: the edges and texture held up (with the band refined to
     /// the edges), or the measurement that says why not.
     pub traced: Result<Traced, Measurement>,
@@ -36,7 +42,7 @@ pub(super) struct Attempt {
 
 impl Default for Attempt {
     fn default() -> Self {
-        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, checks: Checks::default(), failure: None, stations: 0, dropped: None, traced: Err(Measurement::default()) }
+        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, checks: Checks::default(), failure: None, stations: 0, dropped: None, extra_verified: 0, extra_rejected: 0, traced: Err(Measurement::default()) }
     }
 }
 
@@ -57,6 +63,8 @@ pub(super) struct Scratch {
     texture: TextureScratch,
     fit: FitScratch,
     points: Vec<Point3<f64>>,
+    /// The in-band key-point matches of the fit being made, with their points.
+    extra: Vec<([f64; 4], Point3<f64>)>,
     verify: VerifyScratch,
 }
 
@@ -164,6 +172,7 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
     a.fit = None;
     a.failure = None;
     a.checks = Checks::default();
+    (a.extra_verified, a.extra_rejected) = (0, 0);
     let Traced { refined, left_pair } = a.traced.clone()?;
     let (band_l, band_r, stations, dropped) = (a.bands.0, a.bands.1, a.stations, a.dropped);
     let kept = |cam: usize, edge: usize| dropped != Some((cam, edge));
@@ -175,14 +184,19 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
     let points = &mut s.points;
     points.clear();
     points.extend(a.texture.iter().filter_map(|(m, _)| rect.triangulate_rectified((m[0], m[1]), (m[2], m[3]))));
+    let texture_points = points.len();
+    s.extra.clear();
     for m in extra {
         if refined.axis.distance(m[0], m[1]).abs() < 0.8 * refined.half_width_px {
-            points.extend(rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])));
+            if let Some(p) = rect.triangulate_rectified((m[0], m[1]), (m[2], m[3])) {
+                s.extra.push((*m, p));
+                points.push(p);
+            }
         }
     }
     let centre_r = rect.right_centre_rectified();
-    let (points, fit_scratch) = (&s.points, &mut s.fit);
-    let mut solve = |range: f64| {
+    let fit_scratch = &mut s.fit;
+    let mut solve = |points: &[Point3<f64>], range: f64| {
         let l = planes_of(sil_l, &band_l, rect.p1(), Point3::origin(), range);
         let r = planes_of(sil_r, &band_r, rect.p2(), centre_r, range);
         let (first, second, second_edges, second_cam) = if left_pair { (l, r, [&sil_r.a, &sil_r.b], 1) } else { (r, l, [&sil_l.a, &sil_l.b], 0) };
@@ -195,7 +209,24 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
         }
         cylinder::fit(&planes[..n], points, cfg.min_points, fit_scratch)
     };
-    let fit = solve(1.0).and_then(|f| solve(f.axis_point.coords.norm()));
+    let mut fit = solve(points, 1.0).and_then(|f| solve(points, f.axis_point.coords.norm()));
+    // The key-point matches join only where they lie on the fitted surface; when some do not,
+    // the cylinder is fitted again without them.
+    if let Ok(f) = &fit {
+        let f = *f;
+        points.truncate(texture_points);
+        for (m, p) in &s.extra {
+            if surface::consistent(&f, rect, m) {
+                a.extra_verified += 1;
+                points.push(*p);
+            } else {
+                a.extra_rejected += 1;
+            }
+        }
+        if a.extra_rejected > 0 {
+            fit = solve(points, 1.0).and_then(|f| solve(points, f.axis_point.coords.norm()));
+        }
+    }
     times.fit_ms += ms(t3);
     match fit {
         Ok(fit) => {

@@ -8,6 +8,7 @@ pub mod edges;
 mod hough;
 pub mod locate;
 mod run;
+pub mod surface;
 pub mod texture;
 pub mod thickness;
 pub mod thin;

@@ -64,6 +64,11 @@ pub struct Details {
     pub checks: Option<super::verify::Checks>,
     /// Stage times.
     pub timings: Timings,
+    /// Key-point matches inside the reported band that lie on the fitted surface and joined
+    /// the fit (see [`super::surface`]).
+    pub matches_verified: usize,
+    /// Key-point matches inside the reported band that do not, reported but not used.
+    pub matches_rejected: usize,
     /// The silhouettes' storage while `silhouettes` is `None`, kept for the next measurement.
     spare: Option<(Silhouette, Silhouette)>,
 }
@@ -86,6 +91,7 @@ impl Details {
         self.fit = None;
         self.checks = None;
         self.timings = Timings::default();
+        (self.matches_verified, self.matches_rejected) = (0, 0);
     }
 
     /// Takes the chosen hypothesis' bands, silhouettes and matches, leaving this one's buffers
@@ -98,5 +104,6 @@ impl Details {
         self.silhouettes = Some(sils);
         std::mem::swap(&mut self.texture, &mut a.texture);
         self.fit = a.fit.map(|fit| CylinderFitSummary { fit });
+        (self.matches_verified, self.matches_rejected) = (a.extra_verified, a.extra_rejected);
     }
 }
