@@ -17,7 +17,10 @@ pub struct MatchConfig {
     pub enabled: bool,
     /// Lowe's ratio ρ: keep a match when best < ρ · second best. Default 0.75 (the paper's).
     pub ratio: f32,
-    /// Keep only mutual best matches. Default false.
+    /// Keep only mutual best matches (left–right consistency): the right point's own best
+    /// partner among the left points it can pair with (in the band on rectified pairs) must be
+    /// this left point. An occluded left point matches the right image of a visible one, which
+    /// is that one's better partner. Default false (the `general` preset: true).
     pub cross_check: bool,
     /// On rectified pairs, search only the epipolar band (icesight). Default true.
     pub guided: bool,
@@ -173,6 +176,7 @@ pub struct Matcher {
     window: Vec<Option<(f64, f64)>>,
     right_pts: Vec<(f32, f32)>,
     taken: Vec<bool>,
+    right_best: Vec<(f32, u32)>,
 }
 
 impl Matcher {
@@ -273,7 +277,10 @@ impl Matcher {
         if kl.is_empty() || kr.is_empty() || dl.rows() as usize != kl.len() || dr.rows() as usize != kr.len() {
             return Ok(());
         }
-        let Matcher { order, cands, window: windows, right_pts: pr, .. } = self;
+        let Matcher { order, cands, window: windows, right_pts: pr, right_best, .. } = self;
+        let first_out = out.len();
+        right_best.clear();
+        right_best.resize(kr.len(), (f32::INFINITY, u32::MAX));
         pr.clear();
         pr.extend(kr.iter().map(|k| (k.pt().x, k.pt().y)));
         // Right points sorted by their across-baseline coordinate v for a band lookup.
@@ -311,6 +318,10 @@ impl Matcher {
                 }
                 let d = if binary { hamming(dl.at_row::<u8>(i as i32)?, dr.at_row::<u8>(ju as i32)?) } else { l2(dl.at_row::<f32>(i as i32)?, dr.at_row::<f32>(ju as i32)?) };
                 cands.push((d, j));
+                // The band relation is symmetric, so the pairs seen here are every right point's candidates too.
+                if d < right_best[ju].0 {
+                    right_best[ju] = (d, i as u32);
+                }
             }
             let fill = |out: &mut Vec<Tentative>| {
                 if let (true, Some((a, b))) = (cfg.fill, window) {
@@ -341,6 +352,18 @@ impl Matcher {
             } else {
                 fill(out);
             }
+        }
+        if cfg.cross_check {
+            // In place (no allocation): keep this kind's matches whose right point agrees.
+            let mut kept = first_out;
+            for k in first_out..out.len() {
+                let m = out[k];
+                if m.right == NO_KEYPOINT || right_best.get((m.right - off_r) as usize).is_some_and(|&(_, i)| i + off_l == m.left) {
+                    out[kept] = m;
+                    kept += 1;
+                }
+            }
+            out.truncate(kept);
         }
         Ok(())
     }
@@ -389,6 +412,43 @@ mod tests {
         assert_eq!(out.iter().map(|t| (t.left, t.right, t.distance)).collect::<Vec<_>>(), vec![(0, 1, 0.0), (1, 0, 1.0)]);
         m.match_all(&MatchConfig { ratio: 0.4, ..Default::default() }, &ls, &rs, &mut out).unwrap();
         assert_eq!(out.iter().map(|t| (t.left, t.right)).collect::<Vec<_>>(), vec![(0, 1)]);
+    }
+
+    /// 32-byte descriptor with the given bits set.
+    fn bits(set: impl IntoIterator<Item = usize>) -> [u8; 32] {
+        let mut d = [0u8; 32];
+        for b in set {
+            d[b / 8] |= 1 << (b % 8);
+        }
+        d
+    }
+
+    fn orb_set(points: &[(f32, f32)], desc: &[[u8; 32]]) -> FeatureSet {
+        let mut s = FeatureSet::default();
+        s.orb_desc = Mat::from_slice_2d(desc).unwrap();
+        for &(x, y) in points {
+            s.orb_kp.push(opencv::core::KeyPoint::new_coords(x, y, 7.0, -1.0, 0.0, 0, -1).unwrap());
+        }
+        s
+    }
+
+    #[test]
+    fn mutual_best_match_rejects_an_occluded_point_that_takes_a_visible_ones_partner() {
+        // R0 is the true partner of L0, which sits in a repeated pattern (R0 and R2 both 4–5
+        // bits away), so L0's own ratio test fails. L1 (occluded: no partner) resembles R0 at
+        // 8 bits and passes its ratio test against R2 (17 bits); nothing else claims R0, so the
+        // right-side uniqueness keeps L1 → R0. R0's own best left partner is L0: left–right
+        // consistency rejects it.
+        let l = orb_set(&[(50.0, 10.0), (45.0, 10.0)], &[bits(0..4), bits(100..108)]);
+        let r = orb_set(&[(30.0, 10.0), (28.0, 10.0), (20.0, 10.0)], &[bits([]), bits(0..9), bits(0..256)]);
+        let band = Band { half_px: 2.0, min_disp: 0.0, max_disp: 100.0, vertical: false };
+        let mut m = Matcher::default();
+        let mut out = Vec::new();
+        let cfg = MatchConfig { propagate: false, fill: false, ..MatchConfig::default() };
+        m.match_band(&cfg, &band, &l, &r, &mut out).unwrap();
+        assert_eq!(out.iter().map(|t| (t.left, t.right)).collect::<Vec<_>>(), vec![(1, 0)], "without the check the occluded point keeps R0");
+        m.match_band(&MatchConfig { cross_check: true, ..cfg }, &band, &l, &r, &mut out).unwrap();
+        assert!(out.is_empty(), "mutual best match must reject L1 → R0: {out:?}");
     }
 
     #[test]
