@@ -54,8 +54,9 @@ pub struct SynthArgs {
     /// `event` truth); the per-scene options above are ignored.
     #[arg(long, conflicts_with = "random_event")]
     pub sequence: Option<PathBuf>,
-    /// Render a random icing event drawn from this seed (lab rig at quarter size at 0.8 m, 10 min interval;
-    /// its event.toml is written beside the frames).
+    /// Render a random icing event drawn from this seed (the rig and appearance of the
+    /// randomized scene of the same seed, lab or field, at quarter size; 10 min interval; its
+    /// event.toml is written beside the frames).
     #[arg(long)]
     pub random_event: Option<u64>,
 }

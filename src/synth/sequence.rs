@@ -153,9 +153,19 @@ pub struct EventSpec {
     /// Bare conductor diameter (mm).
     #[serde(default = "default_bare")]
     pub bare_diameter_mm: f64,
-    /// Sensor noise σ outside night episodes (grey levels) [default 2].
+    /// Sensor noise σ outside night episodes (grey levels) [default 2; with `randomize`, the
+    /// drawn camera's].
     #[serde(default)]
     pub noise: Option<f64>,
+    /// Draw the rig and the appearance from the randomized scene generator
+    /// ([`SceneConfig::random`] with this seed and the event's preset): field of view, baseline
+    /// (horizontal or vertical), raw or rectified, pose, ice look, light, sky, background, a
+    /// crossing member, gain, gamma, blur, JPEG, a standing haze. The image keeps the event's
+    /// size (the preset's × `scale`, with the drawn field of view); the section stays a circular
+    /// shell so that the profile's radial thickness is the truth; `distance_m` wins over the
+    /// drawn distance. [default: the preset's rig and look]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub randomize: Option<u64>,
     /// The ice profile, in order.
     pub profile: Vec<Segment>,
     /// Weather episodes.
@@ -184,6 +194,17 @@ pub struct FramePlan {
     pub scene: SceneConfig,
     /// Names of the weather episodes active this frame.
     pub weather: Vec<&'static str>,
+}
+
+/// The randomized scene of `seed` with `preset`: the one `icesight synth --randomize --seed SEED`
+/// renders when that draws this preset.
+fn drawn(seed: u64, preset: Preset) -> SceneConfig {
+    let any = SceneConfig::random(seed, None);
+    if any.preset == preset {
+        any
+    } else {
+        SceneConfig::random(seed, Some(preset))
+    }
 }
 
 fn invalid(field: impl Into<String>, message: impl Into<String>) -> SequenceError {
@@ -288,16 +309,59 @@ impl EventSpec {
     /// The rig every frame is rendered with (before the frame's diameter, pose and weather).
     pub fn base_scene(&self) -> SceneConfig {
         let mut c = SceneConfig::preset(self.preset, self.seed);
-        c.width = ((f64::from(c.width) * self.scale / 8.0).round() * 8.0).max(16.0) as u32;
-        c.height = ((f64::from(c.height) * self.scale / 8.0).round() * 8.0).max(16.0) as u32;
+        let (w0, h0) = (c.width, c.height);
+        c.width = ((f64::from(w0) * self.scale / 8.0).round() * 8.0).max(16.0) as u32;
+        c.height = ((f64::from(h0) * self.scale / 8.0).round() * 8.0).max(16.0) as u32;
         c.focal_px *= self.scale;
         c.vertical_baseline = self.vertical;
+        if let Some(seed) = self.randomize {
+            c = self.drawn_rig(seed, c.width, c.height);
+        }
         if let Some(z) = self.distance_m {
             c.distance_m = z;
         }
         c.noise_sigma = 0.0; // noise and flakes are drawn per frame (see sequence_render)
         c.snow_flakes = 0;
         c
+    }
+
+    /// The randomized scene of `seed` rendered at `width`×`height` with its field of view, its
+    /// geometry made fit for this event's conductor (see [`EventSpec::randomize`]).
+    fn drawn_rig(&self, seed: u64, width: u32, height: u32) -> SceneConfig {
+        let r = drawn(seed, self.preset);
+        let mut c = r.clone();
+        c.seed = self.seed;
+        (c.width, c.height) = (width, height);
+        let px = f64::from(width) / f64::from(r.width);
+        let z = self.distance_m.unwrap_or(r.distance_m);
+        c.distance_m = z;
+        c.vertical_baseline = r.vertical_baseline || self.vertical;
+        // The drawn field of view, then the generator's own floor (the bare line at least
+        // MIN_WIDTH_PX wide) and ceiling (the thickest ice at most a quarter of the height).
+        let (bare_m, top_m) = (self.bare_diameter_mm / 1000.0, (self.bare_diameter_mm + 2.0 * self.peak_mm()) / 1000.0);
+        let f = (r.focal_px * px).max(super::random::MIN_WIDTH_PX * z / bare_m).min(0.25 * f64::from(height) * z / top_m);
+        c.focal_px = f;
+        let span = f64::from(if c.vertical_baseline { height } else { width });
+        let d_lo = super::random::MIN_DISPARITY_PX.min(0.35 * span);
+        c.baseline_m = r.baseline_m.clamp(d_lo * z / f, (0.35 * span * z / f).max(d_lo * z / f));
+        c.blur_sigma = r.blur_sigma * px;
+        c.wall_z_m = z + (r.wall_z_m - r.distance_m);
+        // A circular shell (the profile's thickness is the truth); the drawn member in front and
+        // the trees stay, the member at the same place relative to the view.
+        let half_view = |z: f64, w: u32, f: f64| z * f64::from(w) / 2.0 / f;
+        let along = half_view(z, width, f) / half_view(r.distance_m, r.width, r.focal_px);
+        c.shape = super::Shape {
+            occluder: r.shape.occluder.map(|o| super::OccluderConfig { depth_m: o.depth_m * z / r.distance_m, along_m: o.along_m * along, ..o }),
+            tree_cover: r.shape.tree_cover,
+            axis_offset_frac: r.shape.axis_offset_frac,
+            ..super::Shape::default()
+        };
+        c
+    }
+
+    /// Sensor noise σ outside night episodes (grey levels).
+    fn base_noise(&self) -> f64 {
+        self.noise.unwrap_or_else(|| self.randomize.map_or(2.0, |seed| drawn(seed, self.preset).noise_sigma))
     }
 
     /// True radial thickness (mm) at `time_s`.
@@ -333,7 +397,7 @@ impl EventSpec {
         let mut scene = self.base_scene();
         let d_mm = self.bare_diameter_mm + 2.0 * t;
         scene.diameter_m = d_mm / 1000.0;
-        let mut plan = FramePlan { index: k, time_s, thickness_mm: t, diameter_mm: d_mm, dropout: false, snow_flakes: 0, noise_sigma: self.noise.unwrap_or(2.0), scene, weather: Vec::new() };
+        let mut plan = FramePlan { index: k, time_s, thickness_mm: t, diameter_mm: d_mm, dropout: false, snow_flakes: 0, noise_sigma: self.base_noise(), scene, weather: Vec::new() };
         let mut rng = Rng::new(self.seed.wrapping_mul(7919).wrapping_add(k as u64));
         for w in self.weather.iter().filter(|w| h >= w.from_h && h < w.from_h + w.hours) {
             plan.weather.push(w.kind.name());
@@ -354,7 +418,8 @@ impl EventSpec {
         plan
     }
 
-    /// A random event for seed `seed`: lab rig at quarter size at 0.8 m (the shipped events'),
+    /// A random event for seed `seed`: the rig and appearance of the randomized scene of the
+    /// same seed (lab or field, see [`EventSpec::randomize`]) at quarter size,
     /// 4–10 h at 10 min, a profile of bare,
     /// growth at 0.5–10 mm/h, plateau and maybe shedding and regrowth, 2–4 weather episodes.
     pub fn random(seed: u64) -> EventSpec {
@@ -385,7 +450,8 @@ impl EventSpec {
                 Weather { kind, from_h: pick(0.0, (total - 0.5).max(0.1)), hours, level, noise: None }
             })
             .collect();
-        EventSpec { name: format!("random-{seed}"), preset: Preset::Lab, seed, scale: 0.25, vertical: false, distance_m: Some(0.8), interval_s: 600.0, bare_diameter_mm: default_bare(), noise: None, profile, weather }
+        let preset = SceneConfig::random(seed, None).preset;
+        EventSpec { name: format!("random-{seed}"), preset, seed, scale: 0.25, vertical: false, distance_m: None, interval_s: 600.0, bare_diameter_mm: default_bare(), noise: None, randomize: Some(seed), profile, weather }
     }
 }
 
@@ -448,5 +514,32 @@ mod tests {
             let s = EventSpec::random(seed);
             assert!(s.validate().is_ok(), "seed {seed}: {:?}", s.validate());
         }
+    }
+
+    #[test]
+    fn random_events_draw_rig_and_look_from_the_randomized_generator() {
+        use crate::synth::SectionKind;
+        let mut looks = std::collections::BTreeSet::new();
+        let (mut field, mut vertical) = (0, 0);
+        for seed in 1..=20 {
+            let s = EventSpec::random(seed);
+            let c = s.base_scene();
+            assert_eq!(s.preset, SceneConfig::random(seed, None).preset);
+            // The event's size (quarter of the preset), the drawn rig fitted to the bare line.
+            assert_eq!((c.width, c.height), if s.preset == Preset::Lab { (320, 240) } else { (480, 272) }, "seed {seed}");
+            assert!(c.focal_px * s.bare_diameter_mm / 1000.0 / c.distance_m >= crate::synth::random::MIN_WIDTH_PX - 1e-9, "seed {seed}");
+            assert_eq!(c.shape.section, SectionKind::Circle);
+            assert_eq!((c.shape.icicles_per_m, c.noise_sigma, c.snow_flakes), (0.0, 0.0, 0));
+            assert!(c.validate().is_ok(), "seed {seed}: {:?}", c.validate());
+            field += usize::from(s.preset == Preset::Field);
+            vertical += usize::from(c.vertical_baseline);
+            looks.insert(format!("{:?} {:.3} {:.3}", c.background, c.ice_texture_scale, c.gain));
+        }
+        assert_eq!(looks.len(), 20, "every event its own look");
+        assert!(field > 0 && field < 20 && vertical > 0 && vertical < 20, "field {field}, vertical {vertical}");
+        // Without `randomize` the rig is the preset's, as before.
+        let fixed = EventSpec { randomize: None, distance_m: Some(0.8), preset: Preset::Lab, ..EventSpec::random(3) };
+        let c = fixed.base_scene();
+        assert_eq!((c.width, c.focal_px, c.background), (320, 325.0, crate::synth::Background::Sky));
     }
 }
