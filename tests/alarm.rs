@@ -95,6 +95,7 @@ fn fault_and_alarm_reach_the_registers() {
             measurement_count: 3,
             heartbeat: 3,
             measured_at: None,
+            frames_stale: false,
         })
     };
     let r = snap(&iced, &status).input;

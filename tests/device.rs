@@ -203,6 +203,62 @@ fn camera_lost_for_ten_intervals_is_a_fault_then_clears() {
     assert!(reports[first_fault..].iter().any(|r| !r.1 && r.2 == Quality::Ok), "measuring again");
 }
 
+/// Issue 15: a camera lost for an hour under the virtual clock shows `fault` (code 1) on every
+/// lost interval and `loop_stale` once no frame has come for 2 x interval + 30 s of the loop's
+/// clock, read over Modbus TCP with a real client after each cycle; the level and the filter
+/// do not move on no data, and both bits clear with the next frame.
+#[test]
+fn camera_lost_for_an_hour_on_the_virtual_clock_is_fault_and_loop_stale() {
+    let dir = small_scenes("device-virtual-dropout");
+    let mut cfg = config(true, 600.0, &dir);
+    (cfg.virtual_clock, cfg.diagnostics_dir, cfg.settings_path) = (true, None, None);
+    let opened = source::stored(&dir, false).expect("stored");
+    let calibs = calibs_for(&opened, &cfg);
+    // Calls 0-2 measure, 3-8 (six intervals of 10 min) fail, 9-11 measure again.
+    let faulty = Faulty::new(opened.source, Schedule::new().at(3, Fault::Vanish { attempts: 6 }));
+    let store = Arc::new(SettingsStore::in_memory(cfg.default_settings()));
+    let (tx, rx) = tokio::sync::watch::channel(RegisterSnapshot::empty());
+    let modbus = cfg.modbus.clone();
+    let mut engine = Engine::new(cfg, Box::new(faulty), calibs, tx, store.subscribe()).expect("engine");
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().expect("runtime");
+    let (cmd_tx, _cmd_rx) = tokio::sync::mpsc::channel(8);
+    let server = rt.block_on(icesight::modbus::Server::spawn(&modbus, icesight::modbus::ServerHandles { snapshot: rx, settings: Arc::clone(&store), commands: cmd_tx })).expect("server");
+    let addr = server.tcp_addr().expect("tcp");
+    let mut rows = Vec::new();
+    for cycle in 0..12 {
+        let mut seen = None;
+        engine.measure_once(&mut |r: &Report| seen = Some((r.time_s, r.error.is_some(), r.loop_stale)));
+        let (time_s, lost, stale_reported) = seen.expect("a report per cycle");
+        let (regs, bits) = rt.block_on(async {
+            let mut ctx = tcp::connect(addr).await.expect("connect");
+            let regs = ctx.read_input_registers(0, INPUT_LEN).await.expect("io").expect("no exception");
+            let bits = ctx.read_discrete_inputs(0, map::DISCRETE_LEN).await.expect("io").expect("no exception");
+            let _ = ctx.disconnect().await;
+            (regs, bits)
+        });
+        let (fault, loop_stale) = (bits[3], bits[9]);
+        assert_eq!(loop_stale, stale_reported, "cycle {cycle}: the bit served is the one the loop reported");
+        rows.push((cycle, time_s, lost, fault, value(&regs, &map::FAULT_CODE), loop_stale, value(&regs, &map::ICE_LEVEL), value(&regs, &map::FILTERED_COUNT)));
+    }
+    drop(server);
+    for r in &rows {
+        eprintln!("cycle {:>2} t {:>5.0} s lost {} fault {} code {:?} loop_stale {} ice {:?} filtered_count {:?}", r.0, r.1, r.2, r.3, r.4, r.5, r.6, r.7);
+    }
+    let lost: Vec<usize> = rows.iter().filter(|r| r.2).map(|r| r.0).collect();
+    assert_eq!(lost, (3..9).collect::<Vec<_>>(), "an hour of lost frames");
+    let last_frame_s = rows[2].1;
+    for r in &rows[3..9] {
+        assert!(r.3 && r.4 == Some(1.0), "cycle {}: fault, camera failed", r.0);
+        assert_eq!(r.5, r.1 - last_frame_s > 2.0 * 600.0 + 30.0, "cycle {}: loop_stale after 2 x 600 + 30 s without a frame", r.0);
+        assert_eq!((r.6, r.7), (rows[2].6, rows[2].7), "cycle {}: no data, no change of level or filter", r.0);
+    }
+    assert!(rows[5].5 && !rows[4].5, "loop_stale from the third lost interval");
+    for r in rows[..3].iter().chain(&rows[9..]) {
+        assert!(!r.5 && r.4 != Some(1.0), "cycle {}: a measured frame is neither stale nor a camera fault", r.0);
+    }
+    assert_eq!(rows[9].6, rows[2].6, "the level after the gap is the one before it");
+}
+
 /// Rust heap allocations of each of `runs` calls of `f` after `warm_up` calls.
 fn steady(warm_up: usize, runs: usize, mut f: impl FnMut()) -> Vec<u64> {
     for _ in 0..warm_up {

@@ -49,6 +49,7 @@ fn snapshot(t_mm: f64, count: u32) -> RegisterSnapshot {
         measurement_count: count,
         heartbeat: count as u16,
         measured_at: Some(Instant::now()),
+        frames_stale: false,
     })
 }
 

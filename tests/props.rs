@@ -210,7 +210,7 @@ proptest! {
         m in measurement(), alarm in alarm_status(), count in any::<u32>(), heartbeat in any::<u16>(),
         a in 0u16..INPUT_LEN, q in 1u16..=INPUT_LEN,
     ) {
-        let snap = RegisterSnapshot::build(&SnapshotSource { measurement: Some(&m), alarm: &alarm, measurement_count: count, heartbeat, measured_at: Some(Instant::now()) });
+        let snap = RegisterSnapshot::build(&SnapshotSource { measurement: Some(&m), alarm: &alarm, measurement_count: count, heartbeat, measured_at: Some(Instant::now()), frames_stale: false });
         let f = fixture(snap, Settings::default(), OPEN);
         let q = q.min(INPUT_LEN - a);
         let r = block_on(f.svc.handle(Request::ReadInputRegisters(a, q)));

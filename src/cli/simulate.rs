@@ -128,6 +128,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
         let _ = writeln!(out, "{}", report_line(r));
         if keep {
             let mut row = EventRow::new(r.count, r.pair.unwrap_or(""), r.time_s, r.measurement, r.alarm);
+            row.loop_stale = r.loop_stale;
             if let (Some(f), Some(p)) = (&frames, r.pair) {
                 if let Some((t, d, dropout)) = frame_truth(&f.join(p), bare_mm) {
                     (row.truth_t_mm, row.truth_d_mm, row.truth_dropout) = (t, d, dropout);

@@ -56,6 +56,9 @@ pub struct Report<'a> {
     pub timings: Timings,
     /// The loop's clock at this cycle (s since start; simulated with the virtual clock).
     pub time_s: f64,
+    /// The `loop_stale` bit the loop published with it: no frame measured for
+    /// [`crate::modbus::snapshot::loop_stale_after_s`] on the loop's clock.
+    pub loop_stale: bool,
 }
 
 /// Camera health as the loop tracks it.
@@ -86,6 +89,8 @@ pub struct Engine {
     camera_faults: u32,
     /// Simulated seconds since start, with the virtual clock.
     virtual_s: Option<f64>,
+    /// Loop time of the last frame that was captured and measured (any quality).
+    last_frame_s: Option<f64>,
 }
 
 /// `v` rounded to `digits` decimals, for log lines that stay numbers in JSON.
@@ -131,6 +136,7 @@ impl Engine {
             camera: CameraState::default(),
             camera_faults: 0,
             virtual_s: None,
+            last_frame_s: None,
         };
         if e.cfg.virtual_clock {
             e.virtual_s = Some(0.0);
@@ -167,9 +173,22 @@ impl Engine {
         self.virtual_s.is_some()
     }
 
+    /// No frame measured for `loop_stale_after_s(interval)` on the loop's clock (a camera lost;
+    /// the fault itself is the alarm's). Counted from the start before the first frame.
+    fn frames_stale(&self) -> bool {
+        self.now_s() - self.last_frame_s.unwrap_or(0.0) > crate::modbus::snapshot::loop_stale_after_s(self.interval_s)
+    }
+
     fn publish(&mut self) {
         self.heartbeat = self.heartbeat.wrapping_add(1);
-        let snap = RegisterSnapshot::build(&SnapshotSource { measurement: self.last.as_ref(), alarm: &self.status, measurement_count: self.count, heartbeat: self.heartbeat, measured_at: self.last_at });
+        let snap = RegisterSnapshot::build(&SnapshotSource {
+            measurement: self.last.as_ref(),
+            alarm: &self.status,
+            measurement_count: self.count,
+            heartbeat: self.heartbeat,
+            measured_at: self.last_at,
+            frames_stale: self.frames_stale(),
+        });
         self.snapshot.send_replace(snap);
     }
 
@@ -249,6 +268,9 @@ impl Engine {
     /// annotation draws them).
     fn finish(&mut self, m: Measurement, measured: bool, error: Option<&CaptureError>, mut timings: Timings, observer: &mut dyn FnMut(&Report)) {
         let now_s = self.now_s();
+        if error.is_none() {
+            self.last_frame_s = Some(now_s);
+        }
         let th = self.settings.borrow().thresholds();
         self.status = self.alarm.observe(&m, &th, now_s);
         self.count = self.count.wrapping_add(1);
@@ -273,7 +295,7 @@ impl Engine {
                 total_ms = round(timings.total_ms, 1), "measurement"
             );
         }
-        observer(&Report { count: self.count, pair: self.source.pair_name(), measurement: m, alarm: &self.status, error, timings, time_s: now_s });
+        observer(&Report { count: self.count, pair: self.source.pair_name(), measurement: m, alarm: &self.status, error, timings, time_s: now_s, loop_stale: self.frames_stale() });
     }
 
     /// One cycle: capture a pair, rectify, measure, update the alarm, publish. A failing camera

@@ -47,6 +47,9 @@ pub struct EventRow {
     pub ice_level: u16,
     /// Input register `fault_code`.
     pub fault_code: u16,
+    /// Discrete input `loop_stale` as the loop published it (no frame measured for
+    /// 2 × interval + 30 s on the loop's clock).
+    pub loop_stale: bool,
     /// Accretion rate (mm/h).
     pub rate_mm_per_h: Option<f64>,
     /// Forecast time to the alarm threshold (h).
@@ -118,13 +121,13 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 /// The CSV header, in column order.
-pub const COLUMNS: [&str; 26] = [
+pub const COLUMNS: [&str; 27] = [
     "frame", "pair", "time_s", "truth_t_mm", "truth_d_mm", "truth_dropout", "d_mm", "d_sigma_mm", "t_mm", "t_sigma_mm", "distance_m", "quality", "reason", "answer_use",
-    "filtered_t_mm", "filtered_sigma_mm", "alarm_level", "ice_level", "fault_code", "rate_mm_per_h", "time_to_alarm_h", "warning_mm", "alarm_mm", "hysteresis_mm", "interval_s", "time_h",
+    "filtered_t_mm", "filtered_sigma_mm", "alarm_level", "ice_level", "fault_code", "loop_stale", "rate_mm_per_h", "time_to_alarm_h", "warning_mm", "alarm_mm", "hysteresis_mm", "interval_s", "time_h",
 ];
 
 impl EventRow {
-    fn cells(&self) -> [String; 26] {
+    fn cells(&self) -> [String; 27] {
         [
             self.frame.to_string(),
             self.pair.replace(',', "_"),
@@ -145,6 +148,7 @@ impl EventRow {
             self.alarm_level.to_string(),
             self.ice_level.to_string(),
             self.fault_code.to_string(),
+            u8::from(self.loop_stale).to_string(),
             opt(self.rate_mm_per_h, 3),
             opt(self.time_to_alarm_h, 3),
             format!("{:.2}", self.warning_mm),
@@ -211,12 +215,13 @@ pub fn read_csv(path: &Path) -> Result<Vec<EventRow>, EvalError> {
             alarm_level: req(16)? as u16,
             ice_level: req(17)? as u16,
             fault_code: req(18)? as u16,
-            rate_mm_per_h: num(19)?,
-            time_to_alarm_h: num(20)?,
-            warning_mm: req(21)?,
-            alarm_mm: req(22)?,
-            hysteresis_mm: req(23)?,
-            interval_s: req(24)?,
+            loop_stale: get(19) == "1",
+            rate_mm_per_h: num(20)?,
+            time_to_alarm_h: num(21)?,
+            warning_mm: req(22)?,
+            alarm_mm: req(23)?,
+            hysteresis_mm: req(24)?,
+            interval_s: req(25)?,
         });
     }
     if rows.is_empty() {

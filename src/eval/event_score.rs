@@ -13,7 +13,9 @@
 //! - the **forecast** is scored on frames where the true rate has been the same positive value
 //!   for the last hour and the truth is below the alarm threshold: |forecast − truth| / truth;
 //! - a **dropout** (camera lost, truth) must show `alarm_level` fault with fault code 1 on its
-//!   frames, and the `ice_level` after it must equal the one before it.
+//!   frames, `loop_stale` on exactly those of its frames that come more than
+//!   2 × interval + 30 s after the last measured frame (and off again on the first frame after
+//!   it), and the `ice_level` during and after it must equal the one before it.
 
 use super::event::EventRow;
 
@@ -144,7 +146,9 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
         }
         let end = (i..rows.len()).find(|&j| !rows[j].truth_dropout).unwrap_or(rows.len());
         s.dropouts += 1;
-        let shown = rows[i..end].iter().all(|r| r.alarm_level == 3 && r.fault_code == 1);
+        let last_frame_s = i.checked_sub(1).map_or(0.0, |j| rows[j].time_s);
+        let stale_expected = |r: &EventRow| r.time_s - last_frame_s > crate::modbus::snapshot::loop_stale_after_s(r.interval_s);
+        let shown = rows[i..end].iter().all(|r| r.alarm_level == 3 && r.fault_code == 1 && r.loop_stale == stale_expected(r)) && rows.get(end).map_or(true, |r| !r.loop_stale);
         let before = i.checked_sub(1).map(|j| rows[j].ice_level);
         let kept = match before {
             None => true,
@@ -160,7 +164,7 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
 
 /// The table of many events' scores, one line each, and the totals.
 pub fn table(scores: &[EventScore]) -> String {
-    let mut out = String::from("| event | frames | used | false-alarm frames | alarm crossings | missed | delay (intervals) | delay (answers) | warning lead | forecast within 25 % | forecast median error | dropouts shown as fault, level kept |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut out = String::from("| event | frames | used | false-alarm frames | alarm crossings | missed | delay (intervals) | delay (answers) | warning lead | forecast within 25 % | forecast median error | dropouts shown as fault + loop_stale, level kept |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     let list = |v: &[i64]| if v.is_empty() { "—".to_string() } else { v.iter().map(i64::to_string).collect::<Vec<_>>().join(", ") };
     for s in scores {
         out.push_str(&format!(
@@ -183,7 +187,7 @@ pub fn table(scores: &[EventScore]) -> String {
     let delays: Vec<i64> = scores.iter().flat_map(|s| s.delays.clone()).collect();
     let answers: Vec<i64> = scores.iter().flat_map(|s| s.delays_answers.clone()).collect();
     out.push_str(&format!(
-        "\ntotal: {} events, {} false-alarm frames in {} events, {} of {} alarm crossings missed, delay max {} intervals (target <= {TARGET_DELAY}), {} answers, forecast within 25 % on {} of {} frames, dropouts {}/{} shown as fault with the level kept\n",
+        "\ntotal: {} events, {} false-alarm frames in {} events, {} of {} alarm crossings missed, delay max {} intervals (target <= {TARGET_DELAY}), {} answers, forecast within 25 % on {} of {} frames, dropouts {}/{} shown as fault and loop_stale with the level kept\n",
         scores.len(),
         sum(&|s| s.false_alarm_frames),
         scores.iter().filter(|s| s.false_alarm_frames > 0).count(),
@@ -222,5 +226,31 @@ mod tests {
         }
         let s = score("t", &bad);
         assert_eq!((s.false_alarm_frames, s.missed), (1, 1));
+    }
+
+    #[test]
+    fn an_hour_lost_needs_fault_loop_stale_and_the_level_kept() {
+        // Frames 3..=8 lost (an hour at 10 min): fault code 1 on all, loop_stale once more than
+        // 2 x 600 + 30 s have passed since frame 2 (from frame 5), off again at frame 9.
+        let rows: Vec<EventRow> = (0..12)
+            .map(|i| {
+                let mut r = row(i, 7.0, 1);
+                if (3..=8).contains(&i) {
+                    (r.truth_dropout, r.alarm_level, r.fault_code, r.answer_use) = (true, 3, 1, "no_number".into());
+                    r.loop_stale = i >= 5;
+                }
+                r
+            })
+            .collect();
+        assert_eq!((score("t", &rows).dropouts, score("t", &rows).dropouts_ok), (1, 1));
+        let mut quiet = rows.clone();
+        quiet[7].loop_stale = false;
+        assert_eq!(score("t", &quiet).dropouts_ok, 0, "loop_stale must show the lost hour");
+        let mut early = rows.clone();
+        early[4].loop_stale = true;
+        assert_eq!(score("t", &early).dropouts_ok, 0, "loop_stale only after 2 x interval + 30 s");
+        let mut moved = rows.clone();
+        moved[9].ice_level = 0;
+        assert_eq!(score("t", &moved).dropouts_ok, 0, "the level must not change on no data");
     }
 }

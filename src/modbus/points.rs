@@ -166,7 +166,7 @@ pub const ALARM_UNACKNOWLEDGED: Point = p("alarm_unacknowledged", Discrete, 7, B
 /// Bit 8.
 pub const SETTINGS_UNLOCKED: Point = p("settings_unlocked", Discrete, 8, Bool, 1.0, "", R, "settings writes are currently allowed");
 /// Bit 9.
-pub const LOOP_STALE: Point = p("loop_stale", Discrete, 9, Bool, 1.0, "", R, "the device loop has not published for 2 x measurement_interval_s + 30 s");
+pub const LOOP_STALE: Point = p("loop_stale", Discrete, 9, Bool, 1.0, "", R, "no fresh data for 2 x measurement_interval_s + 30 s: on the loop's own clock (simulated time with --clock virtual) no frame was measured for that long (the camera lost: fault_code 1 beside it), or, judged on wall time when read, the device loop has not published for that long (the loop stuck: fault, fault_code 3); clears with the next measured frame");
 /// Discrete inputs spanned.
 pub const DISCRETE_LEN: u16 = 10;
 

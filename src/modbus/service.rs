@@ -133,7 +133,7 @@ impl ModbusService {
             started: self.started,
             settings_defaulted: self.handles.settings.defaulted(),
             unlocked: self.unlocked(now),
-            loop_stale: Duration::from_secs_f64(2.0 * interval + 30.0),
+            loop_stale: Duration::from_secs_f64(super::snapshot::loop_stale_after_s(interval)),
         };
         let snap = *self.handles.snapshot.borrow();
         snap.live(now, &live)

@@ -38,6 +38,17 @@ pub struct SnapshotSource<'a> {
     pub heartbeat: u16,
     /// When the last measurement was taken.
     pub measured_at: Option<Instant>,
+    /// No frame has been measured for [`loop_stale_after_s`] on the loop's own clock
+    /// (simulated time under the virtual clock): the `loop_stale` bit, set by the loop.
+    pub frames_stale: bool,
+}
+
+/// Silence after which the loop's data are stale (s): `2 × interval + 30 s`, two missed
+/// measurements and some slack. Judged by the loop on its own clock (no frame measured for this
+/// long: the camera lost) and by the server on wall time (no snapshot published for this long:
+/// the loop stuck, which cannot advance its clock).
+pub fn loop_stale_after_s(interval_s: f64) -> f64 {
+    2.0 * interval_s + 30.0
 }
 
 /// Input registers and status bits at one instant: what every read is answered from.
@@ -91,6 +102,7 @@ impl RegisterSnapshot {
             measurement_count: 0,
             heartbeat: 0,
             measured_at: None,
+            frames_stale: false,
         })
     }
 
@@ -108,7 +120,8 @@ impl RegisterSnapshot {
             + 8.0 * bit(a.fault.is_some())
             + 16.0 * bit(a.camera_ok)
             + 32.0 * bit(a.calibration_ok)
-            + 128.0 * bit(a.unacknowledged);
+            + 128.0 * bit(a.unacknowledged)
+            + 512.0 * bit(src.frames_stale);
         put(&mut r, &STATUS, status);
         put(&mut r, &ALARM_LEVEL, a.level.code().into());
         put(&mut r, &ICE_LEVEL, a.ice_level as u16 as f64);
@@ -149,7 +162,8 @@ impl RegisterSnapshot {
     }
 
     /// The input table as read at `now`: ages and uptime computed now, server-side bits set,
-    /// and a fault (stale) forced when the loop stopped publishing for longer than `loop_stale`.
+    /// and a fault (stale) forced when the loop stopped publishing for longer than `loop_stale`
+    /// (wall time; the loop sets the same bit itself when no frame came on its own clock).
     pub fn live(&self, now: Instant, live: &LiveState) -> [u16; INPUT_LEN as usize] {
         let mut r = self.input;
         let age = |t: Instant| now.saturating_duration_since(t).as_secs_f64().floor();
