@@ -92,7 +92,7 @@ impl AlarmMachine {
         }
         if let (true, Some(f)) = (self.verdict.used(), self.filter.thickness_mm()) {
             debug_assert!(m.quality != Quality::Invalid);
-            self.rate.push(now_s, m.radial_thickness_mm, self.cfg.rate_window_s);
+            self.rate.push(now_s, m.radial_thickness_mm, m.radial_thickness_sigma_mm, self.cfg.rate_window_s);
             self.step_level(f, th, now_s);
         }
         self.status_with(th.alarm_mm, now_s)
@@ -104,7 +104,7 @@ impl AlarmMachine {
         if !t_mm.is_finite() {
             return self.status_with(th.alarm_mm, now_s);
         }
-        self.rate.push(now_s, t_mm, self.cfg.rate_window_s);
+        self.rate.push(now_s, t_mm, 1.0, self.cfg.rate_window_s);
         self.step_level(t_mm, th, now_s);
         self.status_with(th.alarm_mm, now_s)
     }
@@ -147,9 +147,9 @@ impl AlarmMachine {
         self.calibration_ok = calibration_ok;
     }
 
-    /// Re-evaluate time-dependent state (staleness, window expiry) without a measurement.
+    /// Re-evaluate time-dependent state (staleness, the forecast's countdown) without a
+    /// measurement.
     pub fn tick(&mut self, now_s: f64) -> AlarmStatus {
-        self.rate.expire(now_s, self.cfg.rate_window_s);
         self.status_with(self.last_alarm_mm, now_s)
     }
 
@@ -187,11 +187,15 @@ impl AlarmMachine {
             (None, IceLevel::Warning) => AlarmLevel::Warning,
             (None, IceLevel::Normal) => AlarmLevel::Normal,
         };
-        let rate = self.rate.rate_mm_per_h(usize::from(self.cfg.rate_min_samples), self.cfg.rate_min_span_s);
-        // The forecast starts from the filtered thickness when there is one (the raw latest is noisier).
+        // The rate of the last hour of answers, held while none come, until the latest answer is
+        // itself `rate_window_s` old (on the loop's clock, whichever it is).
+        let age_s = self.rate.latest_s().map_or(f64::INFINITY, |t| now_s - t);
+        let rate = if age_s <= self.cfg.rate_window_s { self.rate.rate_mm_per_h(usize::from(self.cfg.rate_min_samples), self.cfg.rate_min_span_s) } else { None };
+        // The forecast starts from the filtered thickness when there is one (the raw latest is
+        // noisier), as of the latest answer, and counts down from there.
         let latest = if self.rate.is_empty() { None } else { self.filter.thickness_mm().or(self.rate.latest_mm()) };
         let time_to_alarm_h = match (rate, latest) {
-            (Some(r), Some(latest)) if alarm_mm.is_finite() => time_to_threshold_h(latest, alarm_mm, r),
+            (Some(r), Some(latest)) if alarm_mm.is_finite() => time_to_threshold_h(latest, age_s / 3600.0, alarm_mm, r),
             _ => None,
         };
         AlarmStatus {
@@ -346,6 +350,22 @@ mod tests {
         for i in 0..10 {
             assert_eq!(m.observe(&bad, &th(), f64::from(i)).ice_level, IceLevel::Normal);
         }
+    }
+
+    #[test]
+    fn the_forecast_counts_down_without_answers_then_expires() {
+        let mut m = AlarmMachine::new(AlarmConfig::default(), 0.0);
+        for i in 0..7 {
+            let t = f64::from(i) * 600.0; // 2 mm/h from 2 mm: 5 mm at 1.5 h
+            m.observe_thickness(2.0 + 2.0 * t / 3600.0, &th(), t);
+        }
+        let at = |m: &mut AlarmMachine, t: f64| m.tick(t).time_to_alarm_h.map(|h| (h * 1e6).round() / 1e6);
+        // 10.2 mm from 4 mm at 2 mm/h: 3.1 h after the last answer (at 1 h).
+        assert_eq!(at(&mut m, 3600.0), Some(3.1));
+        assert_eq!(at(&mut m, 3600.0 + 1800.0), Some(2.6), "half an hour later, no answer");
+        assert_eq!(at(&mut m, 2.0 * 3600.0), Some(2.1));
+        assert_eq!(at(&mut m, 2.0 * 3600.0 + 1.0), None, "the latest answer is more than an hour old");
+        assert_eq!(m.tick(2.0 * 3600.0 + 1.0).rate_mm_per_h, None);
     }
 
     #[test]

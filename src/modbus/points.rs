@@ -50,9 +50,9 @@ pub const ICE_LOAD_KG_PER_M: Point = p("ice_load_kg_per_m", Input, 10, U16, 0.01
 /// Distance to the conductor.
 pub const DISTANCE_M: Point = p("distance_m", Input, 11, U16, 0.01, "m", R, "distance from the left camera to the conductor axis");
 /// Accretion rate.
-pub const ACCRETION_RATE_MM_PER_H: Point = p("accretion_rate_mm_per_h", Input, 12, I16, 0.01, "mm/h", R, "growth rate of t over the sliding window (least squares)");
+pub const ACCRETION_RATE_MM_PER_H: Point = p("accretion_rate_mm_per_h", Input, 12, I16, 0.01, "mm/h", R, "growth rate of t: least squares weighted by each answer's 1/sigma^2 over the answers of the last alarm.rate_window_s (1 h) before the latest one; held while no answer comes, not available once the latest answer is that old");
 /// Time until the alarm threshold.
-pub const TIME_TO_ALARM_MIN: Point = p("time_to_alarm_min", Input, 13, U16, 1.0, "min", R, "estimated time until t reaches the alarm threshold; 0 when over it, not available when the rate is not positive");
+pub const TIME_TO_ALARM_MIN: Point = p("time_to_alarm_min", Input, 13, U16, 1.0, "min", R, "estimated time until t reaches the alarm threshold, from the filtered thickness at the latest answer and the accretion rate, counting down on the loop's clock between answers; 0 when over it, not available when the rate is not positive or not available");
 /// Matches used.
 pub const MATCHES_USED: Point = p("matches_used", Input, 14, U16, 1.0, "", R, "inlier matches used for the distance");
 /// Stations used.
