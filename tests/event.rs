@@ -15,14 +15,30 @@ fn python() -> String {
     std::env::var("ICESIGHT_PYTHON").unwrap_or_else(|_| if venv.exists() { venv.display().to_string() } else { "python3".into() })
 }
 
-/// Levels per frame from `event.csv`: frame → (alarm_level, ice_level).
-fn csv_levels(path: &Path) -> Vec<(u64, u64, u64)> {
+/// One row of `event.csv` as the test reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Row {
+    frame: u64,
+    alarm_level: u64,
+    ice_level: u64,
+    fault_code: u64,
+    loop_stale: bool,
+    dropout: bool,
+    time_s: f64,
+}
+
+/// The rows of `event.csv`.
+fn csv_rows(path: &Path) -> Vec<Row> {
     let text = std::fs::read_to_string(path).expect("event.csv");
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().expect("header").split(',').collect();
     let col = |n: &str| header.iter().position(|h| *h == n).expect(n);
-    let (f, a, i) = (col("frame"), col("alarm_level"), col("ice_level"));
-    lines.map(|l| l.split(',').collect::<Vec<_>>()).map(|c| (c[f].parse().expect("frame"), c[a].parse().expect("alarm"), c[i].parse().expect("ice"))).collect()
+    let (f, a, i, c, s, d, t) = (col("frame"), col("alarm_level"), col("ice_level"), col("fault_code"), col("loop_stale"), col("truth_dropout"), col("time_s"));
+    let int = |v: &str| v.parse::<u64>().expect("an integer");
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .map(|v| Row { frame: int(v[f]), alarm_level: int(v[a]), ice_level: int(v[i]), fault_code: int(v[c]), loop_stale: v[s] == "1", dropout: v[d] == "1", time_s: v[t].parse().expect("time") })
+        .collect()
 }
 
 #[test]
@@ -58,14 +74,26 @@ fn a_short_event_unfolds_over_modbus_as_the_csv_says() {
     let summary = rest.iter().find(|l| l.starts_with("total:")).cloned().unwrap_or_default();
     println!("{summary}");
     assert!(summary.contains("0 false-alarm frames") && summary.contains("0 of 1 alarm crossings missed"), "{summary}");
-    let levels = csv_levels(&out.join("event.csv"));
-    assert_eq!(levels.len(), 29, "one row per frame");
+    assert!(summary.contains("dropouts 1/1 shown as fault and loop_stale with the level kept"), "{summary}");
+    let rows = csv_rows(&out.join("event.csv"));
+    assert_eq!(rows.len(), 29, "one row per frame");
     assert!(out.join("event.png").is_file());
     // The alarm after the true crossing at frame 16 (10.5 mm), within three intervals; warning first.
-    let first = |lvl: u64| levels.iter().find(|r| r.2 >= lvl).map(|r| r.0);
+    let first = |lvl: u64| rows.iter().find(|r| r.ice_level >= lvl).map(|r| r.frame);
     let (warn, alarm) = (first(1).expect("a warning"), first(2).expect("an alarm"));
     assert!(warn < alarm && (16..=19).contains(&alarm), "warning at {warn}, alarm at {alarm}");
-    assert!(levels.iter().filter(|r| r.0 < 13).all(|r| r.1 == 0), "no level on the bare line and early growth");
+    assert!(rows.iter().filter(|r| r.frame < 13).all(|r| r.alarm_level == 0), "no level on the bare line and early growth");
+    // The camera lost for an hour on the plateau (frames 22-27, 1-based): fault (camera) on each,
+    // loop_stale once 2 x 600 + 30 s passed without a frame, the alarm neither cleared nor rose.
+    let lost: Vec<&Row> = rows.iter().filter(|r| r.dropout).collect();
+    assert_eq!(lost.iter().map(|r| r.frame).collect::<Vec<_>>(), (22..=27).collect::<Vec<_>>());
+    let before = rows.iter().rev().find(|r| r.frame < 22).copied().expect("a frame before");
+    for r in &lost {
+        assert_eq!((r.alarm_level, r.fault_code, r.ice_level), (3, 1, before.ice_level), "frame {}: fault, camera, level kept", r.frame);
+        assert_eq!(r.loop_stale, r.time_s - before.time_s > 1230.0, "frame {}: loop_stale after 2 x 600 + 30 s", r.frame);
+    }
+    assert!(lost.iter().filter(|r| r.loop_stale).count() == 4, "loop_stale on the last four lost intervals");
+    assert!(rows.iter().filter(|r| r.frame > 27).all(|r| r.ice_level == 2 && !r.loop_stale && r.fault_code == 0), "after: alarm kept, fresh data");
     // What the client saw, frame by frame, is what the loop recorded.
     let w = match watcher {
         Ok(w) if w.status.code() == Some(77) => {
@@ -82,11 +110,12 @@ fn a_short_event_unfolds_over_modbus_as_the_csv_says() {
     assert!(w.status.success() && !seen.is_empty(), "watcher: {} {}", String::from_utf8_lossy(&w.stdout), String::from_utf8_lossy(&w.stderr));
     for s in &seen {
         let n = s["count"].as_u64().expect("count");
-        let row = levels.iter().find(|r| r.0 == n).unwrap_or_else(|| panic!("frame {n} not in the CSV"));
-        assert_eq!((s["alarm_level"].as_u64(), s["ice_level"].as_u64()), (Some(row.1), Some(row.2)), "frame {n}: Modbus {s} vs CSV {row:?}");
+        let row = rows.iter().find(|r| r.frame == n).unwrap_or_else(|| panic!("frame {n} not in the CSV"));
+        let got = (s["alarm_level"].as_u64(), s["ice_level"].as_u64(), s["fault_code"].as_u64(), s["loop_stale"].as_bool());
+        assert_eq!(got, (Some(row.alarm_level), Some(row.ice_level), Some(row.fault_code), Some(row.loop_stale)), "frame {n}: Modbus {s} vs CSV {row:?}");
     }
-    let shown: Vec<String> = seen.iter().map(|s| format!("{}:{}", s["count"], s["alarm_level"])).collect();
-    println!("pymodbus saw {} of 29 frames (frame:alarm_level): {}", seen.len(), shown.join(" "));
+    let shown: Vec<String> = seen.iter().map(|s| format!("{}:{}{}", s["count"], s["alarm_level"], if s["loop_stale"].as_bool() == Some(true) { "s" } else { "" })).collect();
+    println!("pymodbus saw {} of 29 frames (frame:alarm_level, s = loop_stale): {}", seen.len(), shown.join(" "));
 }
 
 #[test]

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Watch an icesight event replay over Modbus TCP with a real third-party client (pymodbus >= 3.10),
 as SCADA would: poll the input registers until the server goes away, and print one JSON line per
-new measurement seen: {"count", "alarm_level", "ice_level", "fault_code", "filtered_mm", "answer_use"}.
+new measurement seen: {"count", "alarm_level", "ice_level", "fault_code", "loop_stale", "filtered_mm",
+"answer_use"} (loop_stale: bit 9 of the status register, equal to discrete input 9, read in the same request).
 
 Usage: event_watch.py HOST PORT [SECONDS]
 Exit status 0 after the server went away, 1 when nothing could be read, 77 when pymodbus is missing.
@@ -43,7 +44,7 @@ def main():
         if count != last and count > 0:
             filtered = struct.unpack(">f", struct.pack(">HH", r[50], r[51]))[0]
             print(json.dumps({"count": count, "alarm_level": r[1], "ice_level": r[2], "fault_code": r[3],
-                              "filtered_mm": None if filtered != filtered else round(filtered, 3), "answer_use": r[49]}), flush=True)
+                              "loop_stale": bool(r[0] >> 9 & 1), "filtered_mm": None if filtered != filtered else round(filtered, 3), "answer_use": r[49]}), flush=True)
             last = count
             seen += 1
         time.sleep(0.01)
