@@ -124,6 +124,10 @@ pub fn plot(path: &Path, title: &str, rows: &[EventRow]) -> Result<(), EvalError
             let h0 = r.time_s / 3600.0;
             let (x0, x1) = (px(h0), px((h0 + dt_h).min(t_end_h)).max(px(h0) + 1));
             imgproc::rectangle(&mut img, Rect::new(x0, y, (x1 - x0).max(1), BAND), level_colour(pick(r)), -1, imgproc::LINE_8, 0)?;
+            if k == 0 && r.loop_stale {
+                // loop_stale: a black bar through the alarm_level band.
+                imgproc::rectangle(&mut img, Rect::new(x0, y + BAND / 2 - 2, (x1 - x0).max(1), 4), black, -1, imgproc::LINE_8, 0)?;
+            }
         }
         text(&mut img, label, 2, y + 13, 0.4, black)?;
     }
@@ -137,7 +141,7 @@ pub fn plot(path: &Path, title: &str, rows: &[EventRow]) -> Result<(), EvalError
         ("x not used", bgr(0.0, 0.0, 160.0)),
         ("warning/alarm thr.", bgr(0.0, 0.0, 220.0)),
         ("bands: normal warning alarm fault", level_colour(1)),
-        ("", Scalar::all(255.0)),
+        ("bar in alarm_level: loop_stale", black),
     ];
     for (i, (name, c)) in items.iter().enumerate().filter(|(_, (n, _))| !n.is_empty()) {
         let y = TOP + 18 + 18 * i as i32;

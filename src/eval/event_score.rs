@@ -7,11 +7,15 @@
 //!   warning − hysteresis, except while a real drop clears through its confirmation and
 //!   debounce (the first `CLEAR_GRACE` answers after the truth fell below that line);
 //! - a **missed alarm** is a true crossing of the alarm threshold (truth stays above it for at
-//!   least three frames) with no alarm level before the truth falls back;
+//!   least three frames) with no alarm level before the truth falls back; it is counted apart as
+//!   *without data* when fewer than `MIN_ANSWERS` frames above the threshold had a measured
+//!   number (no data, no level change: the box cannot raise it);
 //! - the **delay** is frames from the first true frame at or above the alarm threshold to the
 //!   first frame with `ice_level` alarm (negative: raised before the truth crossed);
 //! - the **forecast** is scored on frames where the true rate has been the same positive value
-//!   for the last hour and the truth is below the alarm threshold: |forecast − truth| / truth;
+//!   for the last hour (the "while the rate has been constant for an hour") and the truth
+//!   is below the alarm threshold: |forecast − truth| / truth against 25 %, a frame with no
+//!   forecast counting as a miss;
 //! - a **dropout** (camera lost, truth) must show `alarm_level` fault with fault code 1 on its
 //!   frames, `loop_stale` on exactly those of its frames that come more than
 //!   2 × interval + 30 s after the last measured frame (and off again on the first frame after
@@ -24,6 +28,9 @@ use super::event::EventRow;
 pub const CLEAR_GRACE: usize = 8;
 /// Target delay of the alarm after the true crossing (intervals).
 pub const TARGET_DELAY: i64 = 3;
+/// Measured numbers above the alarm threshold without which a missed alarm is one without data
+/// (the default `debounce_raise`).
+pub const MIN_ANSWERS: usize = 3;
 /// Target relative error of the forecast.
 pub const TARGET_FORECAST: f64 = 0.25;
 
@@ -42,6 +49,8 @@ pub struct EventScore {
     pub crossings: usize,
     /// Of which missed.
     pub missed: usize,
+    /// Of the missed, those with fewer than `MIN_ANSWERS` measured numbers above the threshold.
+    pub missed_no_data: usize,
     /// Delay of each alarm after its crossing (intervals).
     pub delays: Vec<i64>,
     /// The same delay counted in frames that had a measured number (a camera lost or a frame
@@ -53,6 +62,8 @@ pub struct EventScore {
     pub forecast_frames: usize,
     /// Of which within 25 %.
     pub forecast_within: usize,
+    /// Of the frames scored, those with no forecast at all (no rate: no answers in the last hour).
+    pub forecast_none: usize,
     /// Median relative forecast error.
     pub forecast_median: Option<f64>,
     /// Dropout episodes.
@@ -99,7 +110,11 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
                     let answered = rows[k.min(i)..i].iter().filter(|r| r.t_mm.is_some()).count() as i64;
                     s.delays_answers.push(if i >= k { answered } else { -answered });
                 }
-                None => s.missed += 1,
+                None => {
+                    s.missed += 1;
+                    let answered = rows[k..end].iter().filter(|r| r.t_mm.is_some()).count();
+                    s.missed_no_data += usize::from(answered < MIN_ANSWERS);
+                }
             }
             let start = (0..k).rev().find(|&i| rows[i].ice_level == 0).map_or(0, |i| i + 1);
             if let Some(w) = (start..end).find(|&i| rows[i].ice_level >= 1) {
@@ -130,6 +145,7 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
         }
         let true_h = (r.alarm_mm - t) / rate;
         s.forecast_frames += 1;
+        s.forecast_none += usize::from(r.time_to_alarm_h.is_none());
         let e = r.time_to_alarm_h.map_or(1.0, |f| (f - true_h).abs() / true_h);
         if e <= TARGET_FORECAST {
             s.forecast_within += 1;
@@ -174,11 +190,17 @@ pub fn table(scores: &[EventScore]) -> String {
             s.used,
             s.false_alarm_frames,
             s.crossings,
-            s.missed,
+            if s.missed_no_data > 0 { format!("{} ({} without data)", s.missed, s.missed_no_data) } else { s.missed.to_string() },
             list(&s.delays),
             list(&s.delays_answers),
             list(&s.warning_leads),
-            if s.forecast_frames == 0 { "—".to_string() } else { format!("{}/{}", s.forecast_within, s.forecast_frames) },
+            if s.forecast_frames == 0 {
+                "—".to_string()
+            } else if s.forecast_none > 0 {
+                format!("{}/{} ({} none)", s.forecast_within, s.forecast_frames, s.forecast_none)
+            } else {
+                format!("{}/{}", s.forecast_within, s.forecast_frames)
+            },
             s.forecast_median.map_or("—".to_string(), |m| format!("{:.0} %", m * 100.0)),
             if s.dropouts == 0 { "—".to_string() } else { format!("{}/{}", s.dropouts_ok, s.dropouts) },
         ));
@@ -187,16 +209,18 @@ pub fn table(scores: &[EventScore]) -> String {
     let delays: Vec<i64> = scores.iter().flat_map(|s| s.delays.clone()).collect();
     let answers: Vec<i64> = scores.iter().flat_map(|s| s.delays_answers.clone()).collect();
     out.push_str(&format!(
-        "\ntotal: {} events, {} false-alarm frames in {} events, {} of {} alarm crossings missed, delay max {} intervals (target <= {TARGET_DELAY}), {} answers, forecast within 25 % on {} of {} frames, dropouts {}/{} shown as fault and loop_stale with the level kept\n",
+        "\ntotal: {} events, {} false-alarm frames in {} events, {} of {} alarm crossings missed ({} without data), delay max {} intervals (target <= {TARGET_DELAY}), {} answers, forecast within 25 % on {} of {} frames ({} with no forecast), dropouts {}/{} shown as fault and loop_stale with the level kept\n",
         scores.len(),
         sum(&|s| s.false_alarm_frames),
         scores.iter().filter(|s| s.false_alarm_frames > 0).count(),
         sum(&|s| s.missed),
         sum(&|s| s.crossings),
+        sum(&|s| s.missed_no_data),
         delays.iter().max().map_or("—".to_string(), i64::to_string),
         answers.iter().max().map_or("—".to_string(), i64::to_string),
         sum(&|s| s.forecast_within),
         sum(&|s| s.forecast_frames),
+        sum(&|s| s.forecast_none),
         sum(&|s| s.dropouts_ok),
         sum(&|s| s.dropouts),
     ));
@@ -225,7 +249,11 @@ mod tests {
             r.ice_level = 1;
         }
         let s = score("t", &bad);
-        assert_eq!((s.false_alarm_frames, s.missed), (1, 1));
+        assert_eq!((s.false_alarm_frames, s.missed, s.missed_no_data), (1, 1, 1), "no number above the threshold: missed without data");
+        for r in &mut bad {
+            r.t_mm = r.truth_t_mm;
+        }
+        assert_eq!(score("t", &bad).missed_no_data, 0, "missed with numbers in hand");
     }
 
     #[test]
