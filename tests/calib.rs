@@ -42,13 +42,13 @@ fn opencv_reads_our_file_and_we_read_opencvs_two_file_form() {
     let s = sample();
     let k = |c: &Camera| Mat::from_slice_2d(&[[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]]).unwrap();
     let d = |c: &Camera| Mat::from_slice_2d(&[c.dist]).unwrap();
-    let mut fs = FileStorage::new(&dir.join("intrinsics.yml"), FileStorage_Mode::WRITE as i32, "").unwrap();
+    let mut fs = FileStorage::new(dir.join("intrinsics.yml"), FileStorage_Mode::WRITE as i32, "").unwrap();
     fs.write_mat("M1", &k(&s.left)).unwrap();
     fs.write_mat("D1", &d(&s.left)).unwrap();
     fs.write_mat("M2", &k(&s.right)).unwrap();
     fs.write_mat("D2", &d(&s.right)).unwrap();
     fs.release().unwrap();
-    let mut fs = FileStorage::new(&dir.join("extrinsics.yml"), FileStorage_Mode::WRITE as i32, "").unwrap();
+    let mut fs = FileStorage::new(dir.join("extrinsics.yml"), FileStorage_Mode::WRITE as i32, "").unwrap();
     fs.write_mat("R", &Mat::from_slice_2d(&s.r).unwrap()).unwrap();
     fs.write_mat("T", &Mat::from_slice_2d(&[[s.t[0]], [s.t[1]], [s.t[2]]]).unwrap()).unwrap();
     fs.release().unwrap();

@@ -184,8 +184,8 @@ fn write_fuzz_seed_corpus() {
         v
     };
     for (i, (name, pdu)) in pdus.iter().enumerate() {
-        put("modbus_tcp", &format!("{name}"), &[&[0u8][..], &mbap(i as u16, pdu)].concat());
-        put("modbus_rtu", &format!("{name}"), &[&[0u8][..], &rtu_frame(1, pdu)].concat());
+        put("modbus_tcp", name, &[&[0u8][..], &mbap(i as u16, pdu)].concat());
+        put("modbus_rtu", name, &[&[0u8][..], &rtu_frame(1, pdu)].concat());
     }
     // An unlock followed by a settings write, in one stream (also read-only mode, and split reads on RTU).
     let session: Vec<&Vec<u8>> = [5, 7, 1].iter().map(|&i| &pdus[i].1).collect();

@@ -50,7 +50,7 @@ fn hand_made(dir: &Path) -> Vec<PathBuf> {
     };
     add("palette-trns.png", &|p| {
         let plte: Vec<u8> = (0..16).flat_map(|i| [i * 16, 255 - i * 16, i * 7]).collect();
-        let idx: Vec<u8> = (0..h as usize).flat_map(|y| (0..w.div_ceil(2) as usize).map(move |x| (((x + y) % 16) << 4 | (x * 3 + y) % 16) as u8)).collect();
+        let idx: Vec<u8> = (0..h as usize).flat_map(|y| (0..w.div_ceil(2) as usize).map(move |x| ((((x + y) % 16) << 4) | ((x * 3 + y) % 16)) as u8)).collect();
         png_file(p, w, h, C::Indexed, B::Four, &idx, Some((&plte, &[0, 128, 255, 7])));
     });
     add("grey-1bit.png", &|p| {

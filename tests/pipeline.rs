@@ -117,7 +117,8 @@ fn middlebury_rectified_precision_at_least_0_9() {
 #[ignore = "exploration: cargo test --release --test tests pipeline::middlebury_variants -- --ignored --nocapture"]
 fn middlebury_variants() {
     let Some(data) = crate::common::shared_data("middlebury_variants") else { return };
-    let variants: [(&str, &dyn Fn(&mut PipelineConfig)); 4] = [
+    type Variant<'a> = (&'a str, &'a dyn Fn(&mut PipelineConfig));
+    let variants: [Variant; 4] = [
         ("crop off", &|_c| {}),
         ("crop off, s=1", &|c| c.preprocess.scale = 1.0),
         ("crop off, fill off", &|c| c.matching.fill = false),

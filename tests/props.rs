@@ -190,7 +190,7 @@ fn expected(p: &Point, v: f64) -> Option<f64> {
     let raw = (v / p.scale).round();
     let ok = match p.kind {
         Kind::U16 => raw.is_finite() && (0.0..65535.0).contains(&raw),
-        Kind::I16 => raw.is_finite() && raw >= -32768.0 && raw < 32767.0,
+        Kind::I16 => raw.is_finite() && (-32768.0..32767.0).contains(&raw),
         Kind::U32 => raw.is_finite() && (0.0..4294967295.0).contains(&raw),
         Kind::F32 => !(v as f32).is_nan(),
         Kind::Bool => unreachable!("no bool in the register tables"),

@@ -139,7 +139,10 @@ fn parse_matrix(key: &str, line: usize, f: &BTreeMap<&str, String>) -> Result<No
     Ok(Node::Matrix { rows, cols, data: values })
 }
 
-fn matrix<'a>(n: &'a BTreeMap<String, Node>, name: &'static str) -> Result<Option<(usize, usize, &'a [f64])>, CalibError> {
+/// A matrix node's rows, columns and values (row-major).
+type MatrixRef<'a> = (usize, usize, &'a [f64]);
+
+fn matrix<'a>(n: &'a BTreeMap<String, Node>, name: &'static str) -> Result<Option<MatrixRef<'a>>, CalibError> {
     match n.get(name) {
         None => Ok(None),
         Some(Node::Matrix { rows, cols, data }) => Ok(Some((*rows, *cols, data))),

@@ -121,7 +121,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), CliError> {
     let rows = std::sync::Arc::new(std::sync::Mutex::new(Vec::<EventRow>::new()));
     let sink = std::sync::Arc::clone(&rows);
     let frames = args.frames.clone();
-    let bare_mm = f64::from(board.measure.bare_diameter_mm);
+    let bare_mm = board.measure.bare_diameter_mm;
     let keep = args.out.is_some();
     let printer = Box::new(move |r: &Report| {
         let mut out = std::io::stdout().lock();

@@ -69,13 +69,18 @@ pub enum Verdict {
     Invalid,
 }
 
+/// |err_mm| ≤ limit_mm; false when either is NaN (a NaN answer is never right).
+fn within(err_mm: f64, limit_mm: f64) -> bool {
+    err_mm.abs() <= limit_mm
+}
+
 /// The verdict on one answer with error `err_mm` (measured − true).
 pub fn verdict(m: &Measurement, err_mm: f64) -> Verdict {
     let three_sigma = 3.0 * m.diameter_sigma_mm;
     match m.quality {
         Quality::Invalid => Verdict::Invalid,
-        Quality::Ok if !(err_mm.abs() <= three_sigma.max(WRONG_OK_FLOOR_MM)) => Verdict::WrongOk,
-        Quality::Degraded if !(err_mm.abs() <= three_sigma) => Verdict::WrongDegraded,
+        Quality::Ok if !within(err_mm, three_sigma.max(WRONG_OK_FLOOR_MM)) => Verdict::WrongOk,
+        Quality::Degraded if !within(err_mm, three_sigma) => Verdict::WrongDegraded,
         _ => Verdict::Right,
     }
 }

@@ -182,7 +182,7 @@ pub fn fit(planes: &[TangentPlane], points: &[Point3<f64>], min_points: usize, s
     let q = Vector2::new(x.x, x.y);
     let dist_dir = Vector2::new(x.x, x.y).normalize();
     let dist_var = dist_dir.x * dist_dir.x * cov[(0, 0)] + 2.0 * dist_dir.x * dist_dir.y * cov[(0, 1)] + dist_dir.y * dist_dir.y * cov[(1, 1)];
-    if !(x.z > 0.0) || !cov[(2, 2)].is_finite() {
+    if x.z.is_nan() || x.z <= 0.0 || !cov[(2, 2)].is_finite() {
         return Err(FitFailure::Degenerate);
     }
     Ok(CylinderFit {

@@ -122,7 +122,7 @@ fn zncc(t: &Window, img: &Gray, x: i64, y: i64) -> f64 {
 }
 
 /// Best disparity in [lo, hi] for the left window at (x, y): (subpixel disparity, peak score).
-fn search(left: &Window, right: &Gray, x: i64, y: i64, lo: i64, hi: i64, vertical: bool, scores: &mut Vec<f64>) -> Option<(f64, f64)> {
+fn search(left: &Window, right: &Gray, (x, y): (i64, i64), lo: i64, hi: i64, vertical: bool, scores: &mut Vec<f64>) -> Option<(f64, f64)> {
     scores.clear();
     for d in lo..=hi {
         let (xr, yr) = if vertical { (x, y - d) } else { (x - d, y) };
@@ -170,7 +170,7 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
     let stride = (grid.len() / 60).max(1);
     for &(x, y, s) in grid.iter().step_by(stride) {
         if window(left, x, y, h + 2, lw) && lw.spread() >= p.min_texture {
-            if let Some((d, score)) = search(lw, right, x, y, lo, hi, vertical, scores) {
+            if let Some((d, score)) = search(lw, right, (x, y), lo, hi, vertical, scores) {
                 // The larger coarse window tolerates a lower peak; the line fit rejects strays.
                 if score >= p.min_zncc - 0.1 {
                     coarse.push((s, d));
@@ -188,7 +188,7 @@ pub fn correlate(left: &Gray, right: &Gray, band: &Band, vertical: bool, d_min: 
         if fhi - flo < 2 {
             continue;
         }
-        if let Some((d, score)) = search(lw, right, x, y, flo, fhi, vertical, scores) {
+        if let Some((d, score)) = search(lw, right, (x, y), flo, fhi, vertical, scores) {
             if score >= p.min_zncc {
                 let (xr, yr) = if vertical { (x as f64, y as f64 - d) } else { (x as f64 - d, y as f64) };
                 out.push(([x as f64, y as f64, xr, yr], score));
@@ -253,7 +253,7 @@ pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool,
             let d = alpha + beta * if vertical { y as f64 } else { x as f64 };
             let (lo, hi) = (d.round() as i64 - 3, d.round() as i64 + 3);
             total += 1;
-            if search(lw, right, x, y, lo, hi, vertical, scores).is_some_and(|(_, sc)| sc >= 0.8) {
+            if search(lw, right, (x, y), lo, hi, vertical, scores).is_some_and(|(_, sc)| sc >= 0.8) {
                 agree += 1;
             }
         }

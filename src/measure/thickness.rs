@@ -10,7 +10,7 @@ pub fn radial_thickness_mm(iced_mm: f64, bare_mm: f64) -> f64 {
 
 /// Ice load per metre w = ρ·π·t·(d + t) (kg/m); 0 for t ≤ 0.
 pub fn ice_load_kg_per_m(thickness_mm: f64, bare_mm: f64, density_kg_m3: f64) -> f64 {
-    if !(thickness_mm > 0.0) {
+    if thickness_mm.is_nan() || thickness_mm <= 0.0 {
         return 0.0;
     }
     let (t, d) = (thickness_mm / 1000.0, bare_mm / 1000.0);

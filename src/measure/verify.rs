@@ -126,7 +126,7 @@ pub fn predicted_silhouettes(fit: &CylinderFit, p: &Matrix3x4<f64>, centre: &Poi
     let v_perp = v - u * v.dot(&u);
     let d = v_perp.norm();
     let r = fit.radius_m;
-    if !(d > r * 1.000_001) {
+    if d.is_nan() || r.is_nan() || d <= r * 1.000_001 {
         return None;
     }
     let e1 = v_perp / d;
@@ -246,7 +246,8 @@ pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1:
         }
         t += 1.0;
     }
-    if !(t_hi > t_lo) {
+    // Both are finite or ±∞ (min/max of finite steps from ±∞), never NaN.
+    if t_hi <= t_lo {
         return out;
     }
     let step = ((t_hi - t_lo) * rows as f64 / params.max_samples.max(1) as f64).max(1.0);

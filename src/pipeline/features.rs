@@ -145,10 +145,13 @@ impl FeatureSet {
     }
 }
 
+/// The settings an ORB detector was created with (recreated when they change).
+type OrbKey = (i32, i32, i32, u64);
+
 /// The feature stage: detectors created once, reused.
 #[derive(Default)]
 pub struct Features {
-    orb: Option<(Ptr<ORB>, (i32, i32, i32, u64))>,
+    orb: Option<(Ptr<ORB>, OrbKey)>,
     sift: Option<(Ptr<SIFT>, (u64, u64))>,
     sorted: Vec<(f32, f32)>,
     order: Vec<(f32, usize)>,
@@ -341,7 +344,7 @@ mod tests {
         let mut set = FeatureSet::default();
         let cfg = FeatureConfig { max_per_image: 60, ..FeatureConfig::opencv(Detector::Hybrid) };
         f.detect(&cfg, &img, None, (0, 0), &mut set).unwrap();
-        assert!(set.orb_kp.len() > 0 && set.sift_kp.len() > 0, "orb {} sift {}", set.orb_kp.len(), set.sift_kp.len());
+        assert!(!set.orb_kp.is_empty() && !set.sift_kp.is_empty(), "orb {} sift {}", set.orb_kp.len(), set.sift_kp.len());
         assert!(set.len() <= 60, "cap exceeded: {}", set.len());
         assert_eq!(set.orb_desc.rows() as usize, set.orb_kp.len());
         assert_eq!(set.sift_desc.rows() as usize, set.sift_kp.len());

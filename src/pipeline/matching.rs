@@ -230,7 +230,7 @@ impl Matcher {
         let taken = &mut self.taken;
         taken.clear();
         taken.resize(r.len(), false);
-        out.retain(|m| m.right == NO_KEYPOINT || !taken.get_mut(m.right as usize).map_or(false, |t| std::mem::replace(t, true)));
+        out.retain(|m| m.right == NO_KEYPOINT || !taken.get_mut(m.right as usize).is_some_and(|t| std::mem::replace(t, true)));
         Ok(())
     }
 

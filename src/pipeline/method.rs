@@ -271,7 +271,7 @@ impl Pipeline {
                 let [rl, rr] = &mut rect;
                 let res = r.remap_pair(left, right, rl, rr);
                 out.timings.rectify_ms = ms_since(t);
-                res.map_err(PipelineError::from).and_then(|()| self.run_on(&rect[0], &rect[1], geom, out))
+                res.and_then(|()| self.run_on(&rect[0], &rect[1], geom, out))
             }
             _ => self.run_on(left, right, geom, out),
         };
@@ -297,9 +297,9 @@ impl Pipeline {
         let cfg = &self.cfg;
         let s = cfg.preprocess.effective_scale();
         let inputs: [&Mat; 2] = [left, right];
-        for side in 0..2 {
+        for (side, &input) in inputs.iter().enumerate() {
             let t = Instant::now();
-            let ch = self.pre.apply(&cfg.preprocess, inputs[side], &mut self.work[side])?;
+            let ch = self.pre.apply(&cfg.preprocess, input, &mut self.work[side])?;
             out.timings.preprocess_ms += ms_since(t);
             let enhance = cfg.enhance.any();
             let masked;

@@ -401,7 +401,9 @@ mod tests {
     use super::*;
 
     /// 60 matches of a known homography plus 20 gross outliers.
-    fn planar() -> (Vec<(f32, f32)>, Vec<(f32, f32)>) {
+    type Points = Vec<(f32, f32)>;
+
+    fn planar() -> (Points, Points) {
         let (mut l, mut r) = (Vec::new(), Vec::new());
         for i in 0..60 {
             let (x, y) = ((i % 10) as f32 * 37.0 + 11.0, (i / 10) as f32 * 41.0 + 7.0);

@@ -145,13 +145,13 @@ impl SceneConfig {
             return Err("noise, blur and fog must be ≥ 0; edge_supersample 1..32".into());
         }
         let (l, sh) = (&self.look, &self.shape);
-        if !(l.gamma > 0.0 && l.gamma <= 5.0) || l.jpeg_quality > 100 || l.ice_octaves == 0 || l.ice_octaves > 10 || !(l.ice_anisotropy >= 1.0) {
+        if !(l.gamma > 0.0 && l.gamma <= 5.0) || l.jpeg_quality > 100 || l.ice_octaves == 0 || l.ice_octaves > 10 || !(1.0..).contains(&l.ice_anisotropy) {
             return Err("gamma must be in (0, 5], jpeg_quality 0..100, ice_octaves 1..10, ice_anisotropy ≥ 1".into());
         }
-        if !(sh.ellipse_ratio > 0.2 && sh.ellipse_ratio <= 1.0) || !(0.0..=1.0).contains(&sh.eccentricity) || sh.strands < 6 || sh.strands > 60 || !(sh.lay_ratio >= 5.0) {
+        if !(sh.ellipse_ratio > 0.2 && sh.ellipse_ratio <= 1.0 && (0.0..=1.0).contains(&sh.eccentricity) && (5.0..).contains(&sh.lay_ratio)) || sh.strands < 6 || sh.strands > 60 {
             return Err("ellipse_ratio must be in (0.2, 1], eccentricity 0..1, strands 6..60, lay_ratio ≥ 5".into());
         }
-        if sh.icicles_per_m < 0.0 || sh.icicles_per_m > 200.0 || !(sh.icicle_length_m > 0.0) {
+        if sh.icicles_per_m < 0.0 || sh.icicles_per_m > 200.0 || sh.icicle_length_m.is_nan() || sh.icicle_length_m <= 0.0 {
             return Err("icicles_per_m must be in 0..200 and icicle_length_m positive".into());
         }
         if let Some(o) = &sh.occluder {

@@ -117,7 +117,7 @@ pub fn to_json(cfg: &SceneConfig, t: &Truth) -> String {
 pub fn from_json(text: &str) -> Result<Truth, String> {
     let t: TruthIn = serde_json::from_str(text).map_err(|e| e.to_string())?;
     let dir = Vector3::from(t.scene.axis_dir);
-    if !(dir.norm() > 1e-9) || !(t.scene.diameter_m > 0.0) {
+    if !(dir.norm() > 1e-9 && t.scene.diameter_m > 0.0) {
         return Err("axis_dir must be non-zero and diameter_m positive".into());
     }
     let lr = &t.cameras.left;
