@@ -104,6 +104,42 @@ fn yuyv_is_wrapped_converted_and_length_checked() {
     assert!(decode_yuyv(&bytes, w, h, 10, &mut out, "test").is_err(), "stride below 2 bytes/px");
 }
 
+/// The YUYV conversion (pure Rust, in icesight-frames) gives OpenCV's pixels exactly: every Y,
+/// U and V value, sizes with and without row padding, against `cvtColor(COLOR_YUV2BGR_YUYV)` on
+/// the same bytes.
+#[test]
+fn yuyv_conversion_is_opencvs_pixel_for_pixel() {
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut byte = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 24) as u8
+    };
+    for (w, h, stride) in [(256u32, 256u32, 0u32), (2, 1, 0), (640, 48, 1288), (1280, 16, 0), (18, 7, 40)] {
+        let row = if stride == 0 { w * 2 } else { stride } as usize;
+        let mut bytes: Vec<u8> = (0..row * h as usize).map(|_| byte()).collect();
+        if (w, h) == (256, 256) {
+            // Every (Y, U) and (Y, V) pair once: row r holds Y = column, U = V = r.
+            for r in 0..256usize {
+                for x in 0..256usize {
+                    bytes[r * 512 + 2 * x] = x as u8;
+                    bytes[r * 512 + 2 * x + 1] = r as u8;
+                }
+            }
+        }
+        let mut ours = Mat::default();
+        decode_yuyv(&bytes, w, h, stride, &mut ours, "test").expect("converts");
+        let packed: Vec<u8> = bytes.chunks(row).flat_map(|r| r[..w as usize * 2].to_vec()).collect();
+        let flat = Mat::new_rows_cols_with_data(1, packed.len() as i32, &packed).expect("wrap");
+        let two = flat.reshape(2, h as i32).expect("reshape");
+        let mut theirs = Mat::default();
+        opencv::imgproc::cvt_color(&two, &mut theirs, opencv::imgproc::COLOR_YUV2BGR_YUYV, 0).expect("opencv");
+        let diff = ours.data_bytes().expect("bytes").iter().zip(theirs.data_bytes().expect("bytes")).filter(|(a, b)| a != b).count();
+        assert_eq!(diff, 0, "{w}x{h} stride {stride}: {diff} bytes differ from OpenCV");
+    }
+}
+
 #[test]
 fn side_by_side_frames_split_into_two_eyes() {
     let mut frame = Mat::new_rows_cols_with_default(6, 10, CV_8UC3, Scalar::all(10.0)).expect("mat");

@@ -23,9 +23,15 @@ mkdir -p fuzz/logs
 for t in "${targets[@]}"; do
     mkdir -p "fuzz/corpus-run/$t" "fuzz/artifacts/$t" "fuzz/corpus/$t"
     echo "== $t: ${secs} s" >&2
-    (cd fuzz && nice -n 10 cargo fuzz build "$t")
+    # Targets on the whole library require the crate's `opencv` feature (see fuzz/Cargo.toml);
+    # the capture-path ones build on icesight-frames alone.
+    features=()
+    if awk -v t="$t" '/^\[\[bin\]\]/{n=""} /^name *=/{gsub(/"/,"",$3); n=$3} /^required-features/ && n==t {f=1} END{exit !f}' fuzz/Cargo.toml; then
+        features=(--features opencv)
+    fi
+    (cd fuzz && nice -n 10 cargo fuzz build "${features[@]}" "$t")
     set +e
-    (cd fuzz && nice -n 10 cargo fuzz run "$t" "$root/fuzz/corpus-run/$t" "$root/fuzz/corpus/$t" -- \
+    (cd fuzz && nice -n 10 cargo fuzz run "${features[@]}" "$t" "$root/fuzz/corpus-run/$t" "$root/fuzz/corpus/$t" -- \
         -max_total_time="$secs" -rss_limit_mb=512 -timeout=10 -print_final_stats=1 \
         -artifact_prefix="$root/fuzz/artifacts/$t/") > "fuzz/logs/$t.log" 2>&1
     status=$?

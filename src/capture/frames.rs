@@ -3,8 +3,9 @@
 
 use super::CaptureError;
 use crate::board::PixelFormat;
-use crate::image::{self, Mode};
-use opencv::core::{Mat, Rect};
+use crate::image::MatRaster;
+use icesight_frames::FrameError;
+use opencv::core::Mat;
 use opencv::prelude::*;
 
 /// V4L2 FourCC of Motion JPEG.
@@ -180,77 +181,33 @@ pub fn plan_controls(offered: &[ControlOffer], exposure_us: Option<u32>, gain: O
     (writes, notes)
 }
 
-/// The frame size in a JPEG's header (the first SOFn segment before the scan), walking the
-/// marker segments; `None` when the bytes are not a well-formed JPEG header.
-pub fn jpeg_size(bytes: &[u8]) -> Option<(u32, u32)> {
-    if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
-        return None;
+pub use icesight_frames::jpeg_size;
+
+/// A camera-frame error from `icesight-frames` as this stream's.
+fn frame_error(e: FrameError, source_name: &str) -> CaptureError {
+    let px = |v: u32| i32::try_from(v).unwrap_or(i32::MAX);
+    match e {
+        FrameError::Corrupt(message) => CaptureError::Corrupt { source_name: source_name.to_string(), message },
+        FrameError::WrongSize { width, height, expected_width, expected_height } => CaptureError::WrongSize { width: px(width), height: px(height), expected_width: px(expected_width), expected_height: px(expected_height) },
     }
-    let mut i = 2;
-    while i + 4 <= bytes.len() {
-        if bytes[i] != 0xFF {
-            return None;
-        }
-        let m = bytes[i + 1];
-        if m == 0xFF {
-            i += 1; // fill byte
-            continue;
-        }
-        if m == 0x01 || (0xD0..=0xD8).contains(&m) {
-            i += 2; // markers without a length
-            continue;
-        }
-        let len = usize::from(u16::from_be_bytes([bytes[i + 2], bytes[i + 3]]));
-        if len < 2 {
-            return None;
-        }
-        let is_sof = (0xC0..=0xCF).contains(&m) && !matches!(m, 0xC4 | 0xC8 | 0xCC);
-        if is_sof {
-            let seg = bytes.get(i + 4..i + 2 + len)?;
-            if seg.len() < 5 {
-                return None;
-            }
-            let h = u16::from_be_bytes([seg[1], seg[2]]);
-            let w = u16::from_be_bytes([seg[3], seg[4]]);
-            return (w > 0 && h > 0).then_some((u32::from(w), u32::from(h)));
-        }
-        if m == 0xDA || m == 0xD9 {
-            return None; // scan or end before any frame header
-        }
-        i += 2 + len;
-    }
-    None
 }
 
-/// Decodes one MJPEG frame into `out` (8-bit BGR, reused) without copying the bytes.
+/// Decodes one MJPEG frame into `out` (8-bit BGR, reused) without copying the bytes
+/// ([`icesight_frames::decode_mjpeg`]).
 ///
-/// The header is parsed here first, so that a frame of another size is a `WrongSize` error
-/// before anything is decoded; a frame the decoder rejects leaves `out` empty, never holding the
+/// The header is parsed first, so that a frame of another size is a `WrongSize` error before
+/// anything is decoded; a frame the decoder rejects leaves `out` empty, never holding the
 /// previous frame. Damage inside the entropy-coded data decodes with artefacts, as with any JPEG
 /// decoder.
 pub fn decode_mjpeg(bytes: &[u8], width: u32, height: u32, out: &mut Mat, source_name: &str) -> Result<(), CaptureError> {
-    let corrupt = |m: &str| CaptureError::Corrupt { source_name: source_name.to_string(), message: m.to_string() };
-    let (w, h) = jpeg_size(bytes).ok_or_else(|| corrupt("not a JPEG (no frame header)"))?;
-    if (w, h) != (width, height) {
-        return Err(CaptureError::WrongSize { width: w as i32, height: h as i32, expected_width: width as i32, expected_height: height as i32 });
-    }
-    image::decode(bytes, Mode::Colour, out).map_err(|e| corrupt(&e.to_string()))?;
-    check_size(out, width, height)
+    icesight_frames::decode_mjpeg(bytes, width, height, &mut MatRaster(out)).map_err(|e| frame_error(e, source_name))
 }
 
-/// Converts one YUYV frame (`stride` bytes per row) into `out` (8-bit BGR, reused); the bytes are
-/// wrapped, not copied.
+/// Converts one YUYV frame (`stride` bytes per row, 0: packed) into `out` (8-bit BGR, reused),
+/// reading the buffer in place; the same pixels as OpenCV's `COLOR_YUV2BGR_YUYV`
+/// ([`icesight_frames::decode_yuyv`]).
 pub fn decode_yuyv(bytes: &[u8], width: u32, height: u32, stride: u32, out: &mut Mat, source_name: &str) -> Result<(), CaptureError> {
-    let stride = if stride == 0 { width * 2 } else { stride };
-    let need = stride as usize * height as usize;
-    if stride < width * 2 || stride % 2 != 0 || bytes.len() < need || width == 0 || height == 0 {
-        return Err(CaptureError::Corrupt { source_name: source_name.to_string(), message: format!("YUYV frame of {} bytes, need {need} ({width}x{height}, stride {stride})", bytes.len()) });
-    }
-    let flat = Mat::new_rows_cols_with_data(1, need as i32, &bytes[..need])?;
-    let two = flat.reshape(2, height as i32)?;
-    let view = two.roi(Rect::new(0, 0, width as i32, height as i32))?;
-    opencv::imgproc::cvt_color(&view, out, opencv::imgproc::COLOR_YUV2BGR_YUYV, 0)?;
-    Ok(())
+    icesight_frames::decode_yuyv(bytes, width, height, stride, &mut MatRaster(out)).map_err(|e| frame_error(e, source_name))
 }
 
 /// Errors unless `m` is `width`×`height`.
@@ -261,17 +218,25 @@ pub fn check_size(m: &Mat, width: u32, height: u32) -> Result<(), CaptureError> 
     Ok(())
 }
 
-/// Splits a side-by-side frame into its left and right halves (copies into reused, continuous
-/// buffers).
+/// Splits an 8-bit side-by-side frame into its left and right halves (copies into reused,
+/// continuous buffers; [`icesight_frames::split_side_by_side`]).
 pub fn split_side_by_side(frame: &Mat, left: &mut Mat, right: &mut Mat) -> Result<(), CaptureError> {
-    let (w, h) = (frame.cols(), frame.rows());
-    if w < 2 || w % 2 != 0 || h < 1 {
-        return Err(CaptureError::WrongSize { width: w, height: h, expected_width: w + w % 2, expected_height: h.max(1) });
+    let (w, h) = (u32::try_from(frame.cols()).unwrap_or(0), u32::try_from(frame.rows()).unwrap_or(0));
+    let sides = |e| frame_error(e, "side-by-side");
+    if frame.empty() {
+        return icesight_frames::split_side_by_side(&[], w, h, 1, &mut MatRaster(left), &mut MatRaster(right)).map_err(sides);
     }
-    let half = w / 2;
-    frame.roi(Rect::new(0, 0, half, h))?.copy_to(left)?;
-    frame.roi(Rect::new(half, 0, half, h))?.copy_to(right)?;
-    Ok(())
+    if frame.depth() != opencv::core::CV_8U || frame.dims() != 2 {
+        return Err(CaptureError::Corrupt { source_name: "side-by-side".into(), message: format!("frame type {} is not 8-bit 2-D", frame.typ()) });
+    }
+    let copy;
+    let bytes = if frame.is_continuous() {
+        frame.data_bytes()?
+    } else {
+        copy = frame.try_clone()?;
+        copy.data_bytes()?
+    };
+    icesight_frames::split_side_by_side(bytes, w, h, frame.channels() as usize, &mut MatRaster(left), &mut MatRaster(right)).map_err(sides)
 }
 
 /// What to do with the latest left and right frames of two free-running devices.

@@ -4,9 +4,7 @@
 //! with libpng's truncating weights, no gamma step.
 #![forbid(unsafe_code)]
 
-use super::{check_encodable, check_size, prepare, ImageError, Mode, PngCompression};
-use opencv::core::{Mat, CV_8UC1, CV_8UC3};
-use opencv::prelude::*;
+use super::{check_size, ImageError, Mode, PngCompression, Raster};
 use png::{BitDepth, ColorType, Transformations};
 use std::io::{Cursor, Write};
 
@@ -33,7 +31,7 @@ pub(super) fn dimensions(bytes: &[u8]) -> Result<(u32, u32), ImageError> {
 /// Decodes into `out` (8-bit BGR or grey as `mode` asks), reused when it fits. Rows are
 /// converted one at a time straight into `out` (interlaced files through one full-size buffer).
 /// The header is checked against the size limits before the decoder allocates anything for rows.
-pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), ImageError> {
+pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
     let mut d = decoder(bytes);
     let info = d.read_header_info().map_err(|e| corrupt(&e))?;
     let (w, h, interlaced) = (info.width, info.height, info.interlaced);
@@ -47,11 +45,8 @@ pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), Imag
         (c @ (ColorType::Rgb | ColorType::Rgba), BitDepth::Sixteen) if wide_grey => Samples::WideColour(c),
         (c, b) => return Err(ImageError::Corrupt { format: "PNG", message: format!("unexpected decoded samples {c:?} {b:?}") }),
     };
-    let (typ, channels) = match mode {
-        Mode::Colour => (CV_8UC3, 3),
-        Mode::Grey => (CV_8UC1, 1),
-    };
-    let pixels = prepare(out, w, h, typ)?;
+    let channels = mode.channels();
+    let pixels = out.pixels_for(w, h, channels)?;
     let row_len = w as usize * channels;
     let short = || ImageError::Corrupt { format: "PNG", message: "fewer rows than the header says".into() };
     if interlaced {
@@ -135,17 +130,12 @@ fn grey_like_libpng(r: u8, g: u8, b: u8) -> u8 {
     ((RC * u32::from(r) + GC * u32::from(g) + BC * u32::from(b)) >> 15) as u8
 }
 
-/// Encodes an 8-bit grey, BGR or BGRA `img` into `out` (cleared first; its capacity is reused).
-pub(super) fn encode(img: &Mat, compression: PngCompression, out: &mut Vec<u8>) -> Result<(), ImageError> {
-    let (w, h, pixels) = check_encodable(img, "PNG", &[1, 3, 4])?;
-    let channels = match img.typ() {
-        CV_8UC1 => 1,
-        CV_8UC3 => 3,
-        _ => 4,
-    };
+/// Encodes packed 8-bit grey, BGR or BGRA `pixels` (checked by the caller) into `out` (cleared
+/// first; its capacity is reused).
+pub(super) fn encode(w: u32, h: u32, channels: usize, pixels: &[u8], compression: PngCompression, out: &mut Vec<u8>) -> Result<(), ImageError> {
     let bad = |m: String| ImageError::Encode { format: "PNG", message: m };
     out.clear();
-    let r = write(out, w, h, channels, compression, &pixels).map_err(|e| bad(e.to_string()));
+    let r = write(out, w, h, channels, compression, pixels).map_err(|e| bad(e.to_string()));
     if r.is_err() {
         out.clear();
     }

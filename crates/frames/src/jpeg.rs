@@ -3,9 +3,7 @@
 //! defaults, so the pixels are the same as OpenCV's.
 #![forbid(unsafe_code)]
 
-use super::{check_encodable, check_size, prepare, ImageError, Mode};
-use opencv::core::{Mat, CV_8UC1, CV_8UC3};
-use opencv::prelude::*;
+use super::{check_size, ImageError, Mode, Raster};
 use turbojpeg::{Colorspace, Compressor, Decompressor, Image, PixelFormat, Subsamp};
 
 fn corrupt(e: &turbojpeg::Error) -> ImageError {
@@ -60,17 +58,17 @@ pub(super) fn dimensions(bytes: &[u8]) -> Result<(u32, u32), ImageError> {
 
 /// Decodes into `out` (8-bit BGR or grey), reused when it fits. TurboJPEG's instance lives on
 /// the C heap: a successful decode makes no Rust allocation.
-pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), ImageError> {
+pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
     let mut d = decompressor()?;
     let (w, h, cs) = header(&mut d, bytes)?;
     if matches!(cs, Colorspace::CMYK | Colorspace::YCCK) {
         return Err(ImageError::Corrupt { format: "JPEG", message: "CMYK JPEGs are not supported".into() });
     }
-    let (format, typ, channels) = match mode {
-        Mode::Colour => (PixelFormat::BGR, CV_8UC3, 3),
-        Mode::Grey => (PixelFormat::GRAY, CV_8UC1, 1),
+    let (format, channels) = match mode {
+        Mode::Colour => (PixelFormat::BGR, 3),
+        Mode::Grey => (PixelFormat::GRAY, 1),
     };
-    let pixels = prepare(out, w, h, typ)?;
+    let pixels = out.pixels_for(w, h, channels)?;
     let (width, height) = (w as usize, h as usize);
     let pitch = width * channels;
     match d.decompress(bytes, Image { pixels: &mut *pixels, width, pitch, height, format }) {
@@ -89,12 +87,11 @@ pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), Imag
     }
 }
 
-/// Encodes an 8-bit grey or BGR `img` into `out` at `quality` (clamped to 1–100): baseline,
-/// 4:2:0 for colour, as imgcodecs wrote.
-pub(super) fn encode(img: &Mat, quality: u8, out: &mut Vec<u8>) -> Result<(), ImageError> {
-    let (w, h, pixels) = check_encodable(img, "JPEG", &[1, 3])?;
+/// Encodes packed 8-bit grey or BGR `pixels` (checked by the caller) into `out` at `quality`
+/// (clamped to 1–100): baseline, 4:2:0 for colour, as imgcodecs wrote.
+pub(super) fn encode(w: u32, h: u32, channels: usize, pixels: &[u8], quality: u8, out: &mut Vec<u8>) -> Result<(), ImageError> {
     let bad = |e: turbojpeg::Error| ImageError::Encode { format: "JPEG", message: message(&e) };
-    let (format, subsamp, channels) = if img.typ() == CV_8UC1 { (PixelFormat::GRAY, Subsamp::Gray, 1) } else { (PixelFormat::BGR, Subsamp::Sub2x2, 3) };
+    let (format, subsamp) = if channels == 1 { (PixelFormat::GRAY, Subsamp::Gray) } else { (PixelFormat::BGR, Subsamp::Sub2x2) };
     let mut c = Compressor::new().map_err(bad)?;
     c.set_quality(i32::from(quality.clamp(1, 100))).map_err(bad)?;
     c.set_subsamp(subsamp).map_err(bad)?;
@@ -103,7 +100,7 @@ pub(super) fn encode(img: &Mat, quality: u8, out: &mut Vec<u8>) -> Result<(), Im
     let bound = c.buf_len(width, height).map_err(bad)?;
     out.clear();
     out.resize(bound, 0);
-    let image = Image { pixels: &pixels[..], width, pitch: width * channels, height, format };
+    let image = Image { pixels, width, pitch: width * channels, height, format };
     match c.compress_to_slice(image, out) {
         Ok(n) => {
             out.truncate(n);
