@@ -16,6 +16,12 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust with rustup first" >&2; exit 1; }
+if ! cargo clippy --version >/dev/null 2>&1; then
+  # rustup's minimal profile leaves clippy out; tools/test.sh runs it.
+  command -v rustup >/dev/null || { echo "setup: cargo clippy not found and no rustup to add it" >&2; exit 1; }
+  echo "setup: adding the clippy component"
+  rustup component add clippy
+fi
 if [ "${1:-}" = "--test" ]; then
   if ! .venv/bin/python -c 'import pymodbus, sys; sys.exit(0 if tuple(map(int, pymodbus.__version__.split(".")[:2])) >= (3, 10) else 1)' 2>/dev/null; then
     echo "setup: creating .venv with pymodbus"
