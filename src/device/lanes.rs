@@ -5,6 +5,13 @@
 //!
 //! With one lane (a board capped to one thread) `join` runs the two closures one after the other
 //! on the caller: same code, same results.
+//!
+//! The three `unsafe` blocks below are the price of handing a borrowed closure to a thread that
+//! outlives it; each has its SAFETY argument, and all three rest on one invariant: `join` does
+//! not return or unwind before the worker has reported `done`. The safe equivalent,
+//! `std::thread::scope` with one spawned thread per call, costs 4 Rust heap allocations and about
+//! 75 µs per call here (against none and 4–23 µs for this; a 20,000-call loop on the shared
+//! 2-core machine), and the device loop's zero-allocation test would fail.
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -148,7 +155,10 @@ fn work(shared: &Shared) {
             s = shared.wake.wait(s).unwrap_or_else(|e| e.into_inner());
         };
         drop(s);
-        // SAFETY: see `Lanes::join`: the closure lives until `done` is reported below.
+        // SAFETY: `job.0` points at `join`'s closure, which is `Send` and stays alive (on the
+        // stack of `join`, which waits for `done`, even when its own closure panics) until
+        // `done` is reported below; nothing else calls it meanwhile (the job was taken out of
+        // the state under the lock, once).
         let panicked = catch_unwind(AssertUnwindSafe(|| unsafe { (*job.0)() })).is_err();
         let mut s = shared.lock();
         s.done = true;

@@ -40,6 +40,7 @@ pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<
     let wide_grey = mode == Mode::Grey && info.bit_depth == BitDepth::Sixteen && matches!(info.color_type, ColorType::Rgb | ColorType::Rgba);
     d.set_transformations(if wide_grey { Transformations::EXPAND } else { Transformations::EXPAND | Transformations::STRIP_16 });
     let mut r = d.read_info().map_err(|e| corrupt(&e))?;
+    check_palette(r.info())?;
     let colour = match r.output_color_type() {
         (c @ (ColorType::Grayscale | ColorType::GrayscaleAlpha | ColorType::Rgb | ColorType::Rgba), BitDepth::Eight) => Samples::Narrow(c),
         (c @ (ColorType::Rgb | ColorType::Rgba), BitDepth::Sixteen) if wide_grey => Samples::WideColour(c),
@@ -64,6 +65,26 @@ pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<
     }
     // The rest of the stream (the end of the zlib data, IEND) as libpng's `png_read_end` checked it.
     r.finish().map_err(|e| corrupt(&e))
+}
+
+/// Refuses an indexed image whose PLTE is not whole RGB entries, or whose tRNS has more entries
+/// than the palette, as libpng does ("invalid" PLTE / tRNS). The png crate 0.18.1 checks neither
+/// and panics expanding such a palette (an index out of range in `create_rgba_palette`; found by
+/// the `png_file` fuzz target, `tests/fuzz_regressions.rs`).
+fn check_palette(info: &png::Info) -> Result<(), ImageError> {
+    if info.color_type != ColorType::Indexed {
+        return Ok(());
+    }
+    let plte = info.palette.as_ref().map_or(0, |p| p.len());
+    let trns = info.trns.as_ref().map_or(0, |t| t.len());
+    let bad = |message: String| Err(ImageError::Corrupt { format: "PNG", message });
+    if plte % 3 != 0 {
+        return bad(format!("invalid PLTE: {plte} bytes is not whole RGB entries"));
+    }
+    if trns > plte / 3 {
+        return bad(format!("invalid tRNS: {trns} entries for a palette of {}", plte / 3));
+    }
+    Ok(())
 }
 
 /// The decoded samples of a row.
