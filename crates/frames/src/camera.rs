@@ -127,6 +127,10 @@ fn clamp_u8(v: i32) -> u8 {
 /// reading the driver's buffer in place. A buffer shorter than `stride` × `height`, a stride
 /// below 2 bytes a pixel or odd, an odd width (YUYV pairs pixels) or a zero size is `Corrupt`,
 /// and `out` is released.
+///
+/// Plain Rust, not SIMD: 3.7 ms for a 1280×960 frame on the shared x86 machine, against 1.0 ms
+/// for OpenCV's `cvtColor` on one thread (`yuyv_frame_time` in the tests, and cv2 4.6), the price
+/// of reading the driver's buffer through bounds-checked slices instead of wrapping it in a `Mat`.
 pub fn decode_yuyv(bytes: &[u8], width: u32, height: u32, stride: u32, out: &mut impl Raster) -> Result<(), FrameError> {
     let row_bytes = u64::from(width) * 2;
     let stride = if stride == 0 { row_bytes } else { u64::from(stride) };

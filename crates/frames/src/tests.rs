@@ -53,3 +53,21 @@ fn side_by_side_splits_rows() {
     assert!(matches!(split_side_by_side(&frame[..6], 3, 2, 1, &mut l, &mut r), Err(FrameError::WrongSize { .. })));
     assert!(matches!(split_side_by_side(&frame[..6], 4, 2, 1, &mut l, &mut r), Err(FrameError::Corrupt(_))));
 }
+
+/// Time of one 1280×960 YUYV → BGR conversion (the camera's full frame), best of 50:
+/// `cargo test --release -p icesight-frames yuyv_frame_time -- --ignored --nocapture`.
+#[test]
+#[ignore = "timing: run by hand"]
+fn yuyv_frame_time() {
+    let (w, h) = (1280u32, 960u32);
+    let bytes: Vec<u8> = (0..w as usize * h as usize * 2).map(|i| (i * 7 % 251) as u8).collect();
+    let mut f = Frame::default();
+    let best = (0..50)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            decode_yuyv(&bytes, w, h, 0, &mut f).expect("converts");
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .fold(f64::INFINITY, f64::min);
+    println!("YUYV 1280x960 -> BGR: {best:.2} ms (best of 50)");
+}
