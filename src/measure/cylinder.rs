@@ -222,7 +222,7 @@ fn points_tilt(points: &[Point3<f64>], a: &Vector3<f64>, mid: &Vector3<f64>, spr
     us.sort_by(|x, y| x.total_cmp(y));
     let n = us.len();
     let (lo, hi) = (us[n / 20], us[n - 1 - n / 20]);
-    if !(hi > lo) {
+    if hi.is_nan() || lo.is_nan() || hi <= lo {
         return None;
     }
     // Medians of v in eight slices along u.

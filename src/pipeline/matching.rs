@@ -424,8 +424,7 @@ mod tests {
     }
 
     fn orb_set(points: &[(f32, f32)], desc: &[[u8; 32]]) -> FeatureSet {
-        let mut s = FeatureSet::default();
-        s.orb_desc = Mat::from_slice_2d(desc).unwrap();
+        let mut s = FeatureSet { orb_desc: Mat::from_slice_2d(desc).unwrap(), ..FeatureSet::default() };
         for &(x, y) in points {
             s.orb_kp.push(opencv::core::KeyPoint::new_coords(x, y, 7.0, -1.0, 0.0, 0, -1).unwrap());
         }
