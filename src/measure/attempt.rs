@@ -4,7 +4,7 @@
 use super::cylinder::{self, CylinderFit, FitFailure, FitScratch, TangentPlane};
 use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette};
 use super::locate::{Band, Gray, MAX_HYPOTHESES};
-use super::run::{MeasureConfig, EDGE_FLOOR_PX};
+use super::run::{edge_floor_px, MeasureConfig};
 use super::surface;
 use super::texture::{correlate, outside_agreement, RectMatch, TextureParams, TextureScratch};
 use super::verify::{self, Checks, Failure, RangeAgreement, RangeParams, VerifyScratch};
@@ -38,6 +38,13 @@ pub(super) struct Attempt {
     /// What [`trace`] left for [`fit`]: the edges and texture held up (with the band refined to
     /// the edges), or the measurement that says why not.
     pub traced: Result<Traced, Measurement>,
+}
+
+impl Attempt {
+    /// One camera's silhouettes (0 left, 1 right).
+    pub fn silhouette(&self, cam: usize) -> &Silhouette {
+        if cam == 0 { &self.sil_l } else { &self.sil_r }
+    }
 }
 
 impl Default for Attempt {
@@ -89,7 +96,7 @@ fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64
         // (biased by window foreshortening near the limbs) pull the radius; the systematic part
         // enters the reported uncertainty instead.
         let sigma_px = e.rms_px.max(0.02) / (e.points.len().max(1) as f64).sqrt();
-        let floor_px = e.systematic_px.max(EDGE_FLOOR_PX);
+        let floor_px = edge_floor_px(e);
         TangentPlane { plane: Vector4::new(pl.x, pl.y, pl.z, pl.w) / n, inward, sigma_m: sigma_px * range_m / f, floor_m: floor_px * range_m / f, centre }
     })
 }
@@ -256,9 +263,8 @@ pub(super) fn check(gl: &Gray, gr: &Gray, rect: &Rectifier, cfg: &MeasureConfig,
     // A silhouette left out must lie inside the outline the rest predicts (a shading boundary
     // on the conductor); one outside it would say the conductor is wider than the fit.
     if let Some((cam, edge)) = a.dropped {
-        let (sil, predicted) = if cam == 0 { (&a.sil_l, &pl) } else { (&a.sil_r, &pr) };
-        let e = if edge == 0 { &sil.a } else { &sil.b };
-        if !verify::lies_inside(e, predicted) {
+        let predicted = if cam == 0 { &pl } else { &pr };
+        if !verify::lies_inside(a.silhouette(cam).edge(edge), predicted) {
             a.failure = Some(Failure::Inconsistent);
             return;
         }
@@ -278,7 +284,7 @@ pub(super) fn check(gl: &Gray, gr: &Gray, rect: &Rectifier, cfg: &MeasureConfig,
         let mut range = verify::range_agreement(gl, gr, &traced.refined, &fit, rect.p1(), rect.p2(), rect.is_vertical(), &RangeParams { search_px: reach, max_samples: RANGE_SAMPLES, band_fraction: 0.7 }, &mut s.verify);
         // A line at angle φ to the epipolar lines moves across itself by d·sin φ: each camera's
         // silhouettes, known to their systematic floor, fix d to that over sin φ.
-        let edge_px = |s: &Silhouette| s.a.systematic_px.max(s.b.systematic_px).max(EDGE_FLOOR_PX);
+        let edge_px = |s: &Silhouette| edge_floor_px(&s.a).max(edge_floor_px(&s.b));
         range.silhouette_sigma_px = edge_px(&a.sil_l).hypot(edge_px(&a.sil_r)) / across.max(1e-12);
         range
     } else {

@@ -9,6 +9,7 @@
 //! least-squares problem, each weighted by its own measured scatter, so the solver uses whichever
 //! the geometry makes informative; the covariance of that fit is the reported uncertainty.
 
+use super::texture::line_fit;
 use nalgebra::{Matrix3, Point3, Vector2, Vector3, Vector4};
 
 /// A tangent plane `n · X + d = 0` (|n| = 1) with its side and uncertainty.
@@ -243,7 +244,12 @@ fn points_tilt(points: &[Point3<f64>], a: &Vector3<f64>, mid: &Vector3<f64>, spr
     if count < 3 {
         return None;
     }
-    let (mut v0, mut k) = line_of(meds.iter().copied().filter(|m| m.0.is_finite()))?;
+    // The slices that had points, packed to the front.
+    let mut packed = [(0.0, 0.0); SLICES];
+    for (slot, m) in packed.iter_mut().zip(meds.iter().filter(|m| m.0.is_finite())) {
+        *slot = *m;
+    }
+    let (mut v0, mut k) = line_fit(&packed[..count]);
     let uv = |p: &Point3<f64>| (p.coords.dot(a), p.coords.dot(mid));
     for _ in 0..3 {
         res.clear();
@@ -266,14 +272,6 @@ fn points_tilt(points: &[Point3<f64>], a: &Vector3<f64>, mid: &Vector3<f64>, spr
         v0 = mv - k * mu;
     }
     Some(k)
-}
-
-/// Least-squares line y = v₀ + k·x through the points: (v₀, k).
-fn line_of(pts: impl Iterator<Item = (f64, f64)> + Clone) -> Option<(f64, f64)> {
-    let (n, sx, sy) = pts.clone().fold((0.0, 0.0, 0.0), |s, (x, y)| (s.0 + 1.0, s.1 + x, s.2 + y));
-    let (mx, my) = (sx / n, sy / n);
-    let (sxx, sxy) = pts.fold((0.0, 0.0), |s, (x, y)| (s.0 + (x - mx).powi(2), s.1 + (x - mx) * (y - my)));
-    (sxx > 0.0).then(|| (my - sxy / sxx * mx, sxy / sxx))
 }
 
 fn median(v: &mut [f64]) -> f64 {

@@ -73,6 +73,12 @@ impl Default for MeasureConfig {
 /// kinder, so the reported uncertainty never claims better.
 pub const EDGE_FLOOR_PX: f64 = 0.15;
 
+/// What one fitted silhouette line's position is known to at best (px): its systematic term,
+/// never below [`EDGE_FLOOR_PX`].
+pub fn edge_floor_px(e: &super::edges::EdgeFit) -> f64 {
+    e.systematic_px.max(EDGE_FLOOR_PX)
+}
+
 /// Grey copy of `src` in `dst`, stretched to the full 0–255 range through `tmp` so that the
 /// fixed step thresholds mean the same in low light as in daylight.
 fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
@@ -175,8 +181,7 @@ pub fn finish_rectified(ws: &mut Workspace, rect: &Rectifier, extra_matches: &[[
 fn without_one_edge(gl: &Gray, gr: &Gray, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, scratch: &mut Scratch, a: &mut Attempt, times: &mut super::workspace::Timings) -> Option<super::cylinder::CylinderFit> {
     let (failure, checks, original) = (a.failure, a.checks, a.fit);
     for drop in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-        let (sil, edge) = (if drop.0 == 0 { &a.sil_l } else { &a.sil_r }, drop.1);
-        if (if edge == 0 { &sil.a } else { &sil.b }).points.len() < cfg.min_stations {
+        if a.silhouette(drop.0).edge(drop.1).points.len() < cfg.min_stations {
             continue;
         }
         a.dropped = Some(drop);
@@ -251,7 +256,7 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
     let diameter_mm = 2.0 * fit.radius_m * 1000.0;
     // Systematic edge terms (px) of both cameras' two edges, as a diameter at the fitted range;
     // no edge is trusted to better than EDGE_FLOOR_PX.
-    let sys = |e: &super::edges::EdgeFit| e.systematic_px.max(EDGE_FLOOR_PX);
+    let sys = edge_floor_px;
     let (sil_l, sil_r) = (&chosen.sil_l, &chosen.sil_r);
     let sys_px = 0.5 * (sys(&sil_l.a).hypot(sys(&sil_l.b)) + sys(&sil_r.a).hypot(sys(&sil_r.b)));
     details.keep(chosen);

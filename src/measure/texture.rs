@@ -267,7 +267,7 @@ fn least_squares(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
 }
 
 /// Least-squares line y = α + β·x through `pts` (β = 0 when the x are all equal).
-fn line_fit(pts: &[(f64, f64)]) -> (f64, f64) {
+pub(super) fn line_fit(pts: &[(f64, f64)]) -> (f64, f64) {
     let n = pts.len() as f64;
     let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
     let (mx, my) = (mx / n, my / n);
