@@ -179,7 +179,7 @@ pub fn finish_rectified(ws: &mut Workspace, rect: &Rectifier, extra_matches: &[[
 /// boundary taken for a silhouette in one image). Otherwise the hypothesis is left as it was.
 #[allow(clippy::too_many_arguments)]
 fn without_one_edge(gl: &Gray, gr: &Gray, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, scratch: &mut Scratch, a: &mut Attempt, times: &mut super::workspace::Timings) -> Option<super::cylinder::CylinderFit> {
-    let (failure, checks, original) = (a.failure, a.checks, a.fit);
+    let saved = (a.fit, a.failure, a.checks, a.extra_verified, a.extra_rejected);
     for drop in [(0, 0), (0, 1), (1, 0), (1, 1)] {
         if a.silhouette(drop.0).edge(drop.1).points.len() < cfg.min_stations {
             continue;
@@ -194,7 +194,8 @@ fn without_one_edge(gl: &Gray, gr: &Gray, rect: &Rectifier, extra: &[[f64; 4]], 
             return a.fit;
         }
     }
-    (a.dropped, a.fit, a.failure, a.checks) = (None, original, failure, checks);
+    a.dropped = None;
+    (a.fit, a.failure, a.checks, a.extra_verified, a.extra_rejected) = saved;
     None
 }
 
