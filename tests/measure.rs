@@ -276,3 +276,32 @@ fn a_line_outside_the_boards_aim_is_not_the_conductor() {
     let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut d);
     assert_eq!(m.quality, Quality::Ok, "{m:?}");
 }
+
+/// Every scene of the other renderer's `scenes-b` gives a number within its bound (ok: max(3 mm,
+/// 3σ); degraded: 3σ) or no number with a reason. A refit without one silhouette once gave
+/// 81.1 mm `degraded` (σ 1.2) on `field-08-smooth-wall`'s 70 mm: the outer of two disagreeing
+/// edges was the wrong one.
+#[test]
+fn the_other_renderers_scenes_give_right_numbers_or_none() {
+    let Some(data) = crate::common::shared_data("the_other_renderers_scenes_give_right_numbers_or_none") else { return };
+    let mut dirs: Vec<_> = std::fs::read_dir(data.join("scenes-b")).expect("scenes-b").flatten().map(|e| e.path()).filter(|p| p.join("truth.json").is_file()).collect();
+    dirs.sort();
+    assert!(!dirs.is_empty(), "no scenes in scenes-b");
+    for dir in dirs {
+        let truth = synth::Truth::load(&dir).expect("truth");
+        let calib = icesight::calib::StereoCalib::load(&dir.join("calib.yml")).expect("calib");
+        let read = |f: &str| icesight::image::read(dir.join(f), icesight::image::Mode::Colour).expect("image");
+        let rect = Rectifier::new(&calib, truth.width, truth.height).expect("rectifier");
+        let (mut l, mut r) = (Mat::default(), Mat::default());
+        rect.remap_pair(&read("left.png"), &read("right.png"), &mut l, &mut r).expect("remap");
+        let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut Details::default());
+        let err = m.diameter_mm - truth.diameter_m * 1000.0;
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        eprintln!("{name}: D {:.3} ± {:.3} mm (error {err:+.3}), {:?} {:?}", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason);
+        match m.quality {
+            Quality::Ok => assert!(err.abs() <= 3f64.max(3.0 * m.diameter_sigma_mm), "{name}: ok {err:+.3} mm, σ {:.3}", m.diameter_sigma_mm),
+            Quality::Degraded => assert!(err.abs() <= 3.0 * m.diameter_sigma_mm, "{name}: degraded {err:+.3} mm, σ {:.3}", m.diameter_sigma_mm),
+            Quality::Invalid => assert_ne!(m.reason, Reason::None, "{name}: invalid without a reason"),
+        }
+    }
+}

@@ -98,13 +98,3 @@ fn a_band_between_strands_is_not_the_conductor() {
     assert_ne!(r.verdict, Verdict::WrongOk);
     assert_eq!(r.answer.quality, Quality::Invalid);
 }
-
-/// A lit upper limb nearly as bright as the sky: in one image the upper edge is found on the
-/// shading inside it. The other three silhouettes and the texture's range fix the cylinder, and
-/// the left-out edge lies inside its outline (before: invalid, inconsistent).
-#[test]
-fn one_silhouette_on_the_shading_inside_the_outline_is_left_out() {
-    let r = one(20);
-    assert_eq!(r.answer.quality, Quality::Ok, "{:?}", r.answer.reason);
-    assert!(r.error_mm.abs() < 1.0, "{:+.2} mm", r.error_mm);
-}

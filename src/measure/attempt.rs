@@ -26,10 +26,6 @@ pub(super) struct Attempt {
     pub checks: Checks,
     pub failure: Option<Failure>,
     pub stations: usize,
-    /// A silhouette left out of the fit (camera 0 left / 1 right, edge 0 `a` / 1 `b`): one that
-    /// lies inside the outline the other three and the points give is a shading boundary on the
-    /// conductor, not its outline (see [`check`]).
-    pub dropped: Option<(usize, usize)>,
     /// Key-point matches inside the band on the fitted surface (joined the fit) and off it
     /// (left out; see [`super::surface`]).
     pub extra_verified: usize,
@@ -40,16 +36,9 @@ pub(super) struct Attempt {
     pub traced: Result<Traced, Measurement>,
 }
 
-impl Attempt {
-    /// One camera's silhouettes (0 left, 1 right).
-    pub fn silhouette(&self, cam: usize) -> &Silhouette {
-        if cam == 0 { &self.sil_l } else { &self.sil_r }
-    }
-}
-
 impl Default for Attempt {
     fn default() -> Self {
-        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, checks: Checks::default(), failure: None, stations: 0, dropped: None, extra_verified: 0, extra_rejected: 0, traced: Err(Measurement::default()) }
+        Attempt { bands: Default::default(), sil_l: Default::default(), sil_r: Default::default(), texture: Vec::new(), fit: None, checks: Checks::default(), failure: None, stations: 0, extra_verified: 0, extra_rejected: 0, traced: Err(Measurement::default()) }
     }
 }
 
@@ -133,7 +122,6 @@ pub(super) fn trace(gl: &Gray, gr: &Gray, bands: ((usize, Band), (usize, Band)),
     a.fit = None;
     a.failure = None;
     a.checks = Checks::default();
-    a.dropped = None;
     a.bands = (bands.0 .1, bands.1 .1);
     a.traced = trace_inner(gl, gr, bands, rect, cfg, s, a, times);
 }
@@ -182,11 +170,8 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
     a.checks = Checks::default();
     (a.extra_verified, a.extra_rejected) = (0, 0);
     let Traced { refined, left_pair } = a.traced.clone()?;
-    let (band_l, band_r, stations, dropped) = (a.bands.0, a.bands.1, a.stations, a.dropped);
-    let kept = |cam: usize, edge: usize| dropped != Some((cam, edge));
+    let (band_l, band_r, stations) = (a.bands.0, a.bands.1, a.stations);
     let enough = |e: &EdgeFit| e.points.len() >= cfg.min_stations;
-    // The first camera is one whose two silhouettes both enter the fit.
-    let left_pair = left_pair && kept(0, 0) && kept(0, 1);
     let (sil_l, sil_r) = (&a.sil_l, &a.sil_r);
     let t3 = Instant::now();
     let points = &mut s.points;
@@ -207,11 +192,11 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
     let mut solve = |points: &[Point3<f64>], range: f64| {
         let l = planes_of(sil_l, &band_l, rect.p1(), Point3::origin(), range);
         let r = planes_of(sil_r, &band_r, rect.p2(), centre_r, range);
-        let (first, second, second_edges, second_cam) = if left_pair { (l, r, [&sil_r.a, &sil_r.b], 1) } else { (r, l, [&sil_l.a, &sil_l.b], 0) };
+        let (first, second, second_edges) = if left_pair { (l, r, [&sil_r.a, &sil_r.b]) } else { (r, l, [&sil_l.a, &sil_l.b]) };
         // The first camera's two planes, then those of the second camera's edges seen enough.
         let mut planes = [first[0], first[1], first[0], first[1]];
         let mut n = 2;
-        for (_, (p, _)) in second.iter().zip(second_edges).enumerate().filter(|(i, (_, e))| enough(e) && kept(second_cam, *i)) {
+        for (p, _) in second.iter().zip(second_edges).filter(|(_, e)| enough(e)) {
             planes[n] = *p;
             n += 1;
         }
@@ -257,18 +242,8 @@ pub(super) fn check(gl: &Gray, gr: &Gray, rect: &Rectifier, cfg: &MeasureConfig,
         a.failure = Some(Failure::Inconsistent);
         return;
     };
-    let skip = |cam: usize| a.dropped.filter(|d| d.0 == cam).map(|d| d.1);
-    a.checks.left = verify::silhouette_agreement(&a.sil_l, &pl, min_points, skip(0));
-    a.checks.right = verify::silhouette_agreement(&a.sil_r, &pr, min_points, skip(1));
-    // A silhouette left out must lie inside the outline the rest predicts (a shading boundary
-    // on the conductor); one outside it would say the conductor is wider than the fit.
-    if let Some((cam, edge)) = a.dropped {
-        let predicted = if cam == 0 { &pl } else { &pr };
-        if !verify::lies_inside(a.silhouette(cam).edge(edge), predicted) {
-            a.failure = Some(Failure::Inconsistent);
-            return;
-        }
-    }
+    a.checks.left = verify::silhouette_agreement(&a.sil_l, &pl, min_points);
+    a.checks.right = verify::silhouette_agreement(&a.sil_r, &pr, min_points);
     if a.checks.failure(3) == Some(Failure::Inconsistent) {
         a.failure = Some(Failure::Inconsistent);
         return;

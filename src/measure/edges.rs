@@ -67,11 +67,6 @@ impl EdgeFit {
 }
 
 impl Silhouette {
-    /// Edge `a` (0) or `b` (1).
-    pub fn edge(&self, i: usize) -> &EdgeFit {
-        if i == 0 { &self.a } else { &self.b }
-    }
-
     /// Becomes a copy of `o`, reusing this one's lists.
     pub fn copy_from(&mut self, o: &Silhouette) {
         self.a.copy_from(&o.a);

@@ -1,6 +1,6 @@
 //! One measurement on a rectified pair: locate, edges, texture, cylinder, thickness, quality.
 
-use super::attempt::{check, fit, trace, Attempt, Scratch};
+use super::attempt::{check, fit, trace};
 use super::verify::Failure;
 use super::locate::{angle_between, Gray, Hypotheses};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
@@ -174,31 +174,6 @@ pub fn finish_rectified(ws: &mut Workspace, rect: &Rectifier, extra_matches: &[[
     finish_inner(ws, rect, extra_matches, cfg, details)
 }
 
-/// The hypothesis `i` refitted without one of its four silhouettes, each tried in turn: the
-/// first fit that passes every check with the left-out edge inside its outline (a shading
-/// boundary taken for a silhouette in one image). Otherwise the hypothesis is left as it was.
-#[allow(clippy::too_many_arguments)]
-fn without_one_edge(gl: &Gray, gr: &Gray, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, scratch: &mut Scratch, a: &mut Attempt, times: &mut super::workspace::Timings) -> Option<super::cylinder::CylinderFit> {
-    let saved = (a.fit, a.failure, a.checks, a.extra_verified, a.extra_rejected);
-    for drop in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-        if a.silhouette(drop.0).edge(drop.1).points.len() < cfg.min_stations {
-            continue;
-        }
-        a.dropped = Some(drop);
-        if fit(rect, extra, cfg, scratch, a, times).is_err() {
-            continue;
-        }
-        check(gl, gr, rect, cfg, scratch, a);
-        tracing::debug!(?drop, diameter_mm = a.fit.map(|f| 2e3 * f.radius_m), failure = ?a.failure, "hypothesis without one silhouette");
-        if a.failure.is_none() {
-            return a.fit;
-        }
-    }
-    a.dropped = None;
-    (a.fit, a.failure, a.checks, a.extra_verified, a.extra_rejected) = saved;
-    None
-}
-
 fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, details: &mut Details) -> Measurement {
     let n = ws.traced;
     let mut failure: Option<Measurement> = None;
@@ -225,13 +200,6 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
         tracing::debug!(hypothesis = i, diameter_mm = 2e3 * fit.radius_m, distance_m = fit.axis_point.coords.norm(), point_sigma_mm = 1e3 * fit.point_sigma_m, axis = ?fit.axis_dir.as_slice(), axis_point = ?fit.axis_point.coords.as_slice(), points = fit.points_used, failure = ?a.failure, checks = ?a.checks, "hypothesis verified");
         if ws.attempts[i].failure.is_none() {
             break Some((i, fit));
-        }
-        // Only the first hypothesis tried (the widest) may leave a silhouette out: every further
-        // variant tried is one more chance for a wrong band to pass.
-        if first_failed.is_none() && ws.attempts[i].failure == Some(Failure::Inconsistent) {
-            if let Some(fit) = without_one_edge(&gl, &gr, rect, extra, cfg, &mut ws.scratch, &mut ws.attempts[i], &mut details.timings) {
-                break Some((i, fit));
-            }
         }
         first_failed.get_or_insert(i);
     };

@@ -123,11 +123,11 @@ pub fn predicted_silhouettes(fit: &CylinderFit, p: &Matrix3x4<f64>, centre: &Poi
 /// How the found edges of one image agree with the two predicted lines. Each edge with at least
 /// `min_points` stations is judged against the predicted line nearest to it; both edges nearest
 /// to the same line agree with neither.
-pub fn silhouette_agreement(sil: &Silhouette, predicted: &[Line; 2], min_points: usize, skip: Option<usize>) -> SilhouetteAgreement {
+pub fn silhouette_agreement(sil: &Silhouette, predicted: &[Line; 2], min_points: usize) -> SilhouetteAgreement {
     let mut out = SilhouetteAgreement { edges_judged: 0, min_share: 1.0, max_median_px: 0.0 };
     let mut used = [false; 2];
-    for (i, e) in [&sil.a, &sil.b].into_iter().enumerate() {
-        if e.points.len() < min_points || skip == Some(i) {
+    for e in [&sil.a, &sil.b] {
+        if e.points.len() < min_points {
             continue;
         }
         out.edges_judged += 1;
@@ -148,22 +148,6 @@ pub fn silhouette_agreement(sil: &Silhouette, predicted: &[Line; 2], min_points:
         out.min_share = 0.0;
     }
     out
-}
-
-/// Whether the edge's stations lie inside the predicted outline (between the two predicted
-/// silhouettes), by more than the station tolerance at the median: an inner boundary.
-pub fn lies_inside(e: &EdgeFit, predicted: &[Line; 2]) -> bool {
-    if e.points.is_empty() {
-        return false;
-    }
-    let foot = |l: &Line| (l.rho * l.theta.cos(), l.rho * l.theta.sin());
-    let (f0, f1) = (foot(&predicted[0]), foot(&predicted[1]));
-    // Each line's distance signed positive towards the other line.
-    let s0 = predicted[0].distance(f1.0, f1.1).signum();
-    let s1 = predicted[1].distance(f0.0, f0.1).signum();
-    let tol = (STATION_TOL_SIGMAS * e.rms_px).max(MIN_STATION_TOL_PX);
-    let inside = e.points.iter().filter(|&&(x, y)| (s0 * predicted[0].distance(x, y)).min(s1 * predicted[1].distance(x, y)) > tol).count();
-    2 * inside > e.points.len()
 }
 
 fn centroid(e: &EdgeFit) -> (f64, f64) {
@@ -234,39 +218,17 @@ pub(super) mod tests {
         let fit = cylinder(2.0, 0.05);
         let pred = predicted_silhouettes(&fit, &p1, &Point3::origin()).expect("lines");
         let good = Silhouette { a: edge(&pred[0], 0.2, 40), b: edge(&pred[1], -0.3, 40), stations: 40 };
-        let g = silhouette_agreement(&good, &pred, 20, None);
+        let g = silhouette_agreement(&good, &pred, 20);
         assert_eq!(g.edges_judged, 2);
         assert!(g.min_share == 1.0 && g.max_median_px < 0.31, "{g:?}");
         // One edge 6 px off (a band wider in this image than the cylinder allows).
         let bad = Silhouette { a: edge(&pred[0], 0.2, 40), b: edge(&pred[1], 6.0, 40), stations: 40 };
-        let checks = Checks { left: g, right: silhouette_agreement(&bad, &pred, 20, None), range: RangeAgreement::default() };
+        let checks = Checks { left: g, right: silhouette_agreement(&bad, &pred, 20), range: RangeAgreement::default() };
         assert_eq!(checks.failure(3), Some(Failure::Inconsistent));
         // Both edges on one line.
         let same = Silhouette { a: edge(&pred[0], 0.0, 40), b: edge(&pred[0], 0.5, 40), stations: 40 };
-        assert_eq!(silhouette_agreement(&same, &pred, 20, None).min_share, 0.0);
+        assert_eq!(silhouette_agreement(&same, &pred, 20).min_share, 0.0);
         assert_eq!(Checks { left: g, right: g, range: RangeAgreement::default() }.failure(3), None);
-    }
-
-    #[test]
-    fn an_edge_left_out_must_lie_inside_the_outline() {
-        let (p1, _, _) = rig();
-        let fit = cylinder(2.0, 0.05);
-        let pred = predicted_silhouettes(&fit, &p1, &Point3::origin()).expect("lines");
-        // Which way is inside: towards the other predicted line.
-        let towards = |i: usize| {
-            let o = &pred[1 - i];
-            pred[i].distance(o.rho * o.theta.cos(), o.rho * o.theta.sin()).signum()
-        };
-        // A shading boundary 4 px inside the first silhouette, and a background line 4 px outside.
-        assert!(lies_inside(&edge(&pred[0], 4.0 * towards(0), 40), &pred));
-        assert!(!lies_inside(&edge(&pred[0], -4.0 * towards(0), 40), &pred));
-        // On the silhouette (within the tolerance) is not "inside": it would have agreed.
-        assert!(!lies_inside(&edge(&pred[1], 0.3 * towards(1), 40), &pred));
-        // With one edge skipped, the other three still decide.
-        let sil = Silhouette { a: edge(&pred[0], 0.1, 40), b: edge(&pred[1], 4.0 * towards(1), 40), stations: 40 };
-        assert_eq!(silhouette_agreement(&sil, &pred, 20, None).min_share, 0.0);
-        let skipped = silhouette_agreement(&sil, &pred, 20, Some(1));
-        assert!(skipped.edges_judged == 1 && skipped.min_share == 1.0, "{skipped:?}");
     }
 
     pub(super) fn ok_sil() -> SilhouetteAgreement {
