@@ -278,8 +278,8 @@ fn a_line_outside_the_boards_aim_is_not_the_conductor() {
 }
 
 /// Every scene of the other renderer's `scenes-b` gives a number within its bound (ok: max(3 mm,
-/// 3σ); degraded: 3σ) or no number with a reason. A refit without one silhouette once gave
-/// 81.1 mm `degraded` (σ 1.2) on `field-08-smooth-wall`'s 70 mm: the outer of two disagreeing
+/// 3σ); degraded: 3σ) or no number with a reason. A refit without one silhouette once made
+/// `icesight measure` (with key-point matches) give 81.1 mm `degraded` (σ 1.2) on `field-08-smooth-wall`'s 70 mm: the outer of two disagreeing
 /// edges was the wrong one.
 #[test]
 fn the_other_renderers_scenes_give_right_numbers_or_none() {
