@@ -7,6 +7,7 @@ pub mod cylinder;
 pub mod edges;
 mod hough;
 pub mod locate;
+pub mod outside;
 mod run;
 pub mod surface;
 pub mod texture;

@@ -2,6 +2,7 @@
 
 use super::attempt::{check, fit, trace};
 use super::verify::Failure;
+use super::edges::EdgeParams;
 use super::locate::{angle_between, Gray, Hypotheses};
 use super::thickness::{ice_load_kg_per_m, radial_thickness_mm};
 use super::workspace::{Details, Workspace};
@@ -224,10 +225,14 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
     let distance_m = fit.axis_point.coords.norm();
     let diameter_mm = 2.0 * fit.radius_m * 1000.0;
     // Systematic edge terms (px) of both cameras' two edges, as a diameter at the fitted range;
-    // no edge is trusted to better than EDGE_FLOOR_PX.
-    let sys = edge_floor_px;
+    // no edge is trusted to better than EDGE_FLOOR_PX, nor better than blur and shading allow.
     let (sil_l, sil_r) = (&chosen.sil_l, &chosen.sil_r);
-    let sys_px = 0.5 * (sys(&sil_l.a).hypot(sys(&sil_l.b)) + sys(&sil_r.a).hypot(sys(&sil_r.b)));
+    let mut sys = |img: &Gray, e: &super::edges::EdgeFit, other: &super::edges::EdgeFit| {
+        let spread = super::outside::spread(img, e, &other.line, EdgeParams::default().along_half_px, &mut ws.spread);
+        tracing::debug!(spread = ?spread, texture_px = e.systematic_px, "edge spread");
+        edge_floor_px(e).max(spread.map_or(f64::INFINITY, |s| s.systematic_px()))
+    };
+    let sys_px = 0.5 * (sys(&gl, &sil_l.a, &sil_l.b).hypot(sys(&gl, &sil_l.b, &sil_l.a)) + sys(&gr, &sil_r.a, &sil_r.b).hypot(sys(&gr, &sil_r.b, &sil_r.a)));
     details.keep(chosen);
     let sys_mm = sys_px * distance_m / rect.focal_px() * 1000.0;
     // A range known to δ px of disparity scales the diameter by δ / d.

@@ -23,6 +23,8 @@ pub struct Workspace {
     pub(super) traced: usize,
     /// The last trace's measurement when it ended before any fit (too dark, nothing located).
     pub(super) early: Option<super::Measurement>,
+    /// Buffers of the blur-and-shading estimate of the chosen silhouettes.
+    pub(super) spread: super::outside::SpreadScratch,
 }
 
 /// Stage times of one measurement (ms), summed over the hypotheses measured; a stage not reached

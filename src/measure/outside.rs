@@ -1,0 +1,221 @@
+//! How far a found silhouette may lie from the true outline because of blur and shading.
+//!
+//! Outside an opaque object's outline there is only background, so the outer half of the
+//! gradient across a silhouette is the blur's own spread: its second moment is the blur's σ²,
+//! whatever the object's shading inside. Inside, the shading of a cylinder slopes towards the
+//! limb; blurred together with the step, a slope s (grey levels per px, outward) moves the
+//! gradient's peak — the edge found — by s σ² / C from the outline, C the step from just inside
+//! to the background (the blurred step plus ramp: the peak is where the step's Gaussian slope
+//! equals the ramp's, x* = s σ² / C). That shift is the systematic error of the edge: sharp
+//! images (σ ≈ 0.5 px) barely move, but a blurred, thin, shaded band moves by a pixel or more on
+//! each side, the same way in both cameras, and the conductor looks narrower than it is.
+
+use super::edges::EdgeFit;
+use super::locate::{Gray, Line};
+
+/// Samples per px across the edge.
+const PER_PX: usize = 2;
+/// Samples outward of each station's edge point (px).
+const OUT_PX: usize = 8;
+/// Samples inward of it (px).
+const IN_PX: usize = 12;
+const N: usize = (OUT_PX + IN_PX) * PER_PX + 1;
+const AT: usize = IN_PX * PER_PX;
+
+/// One edge's blur and shading, and the shift of its line they imply.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct EdgeSpread {
+    /// The blur's σ from the outer half of the gradient (px).
+    pub blur_px: f64,
+    /// The step from just inside the edge to the background (grey levels).
+    pub step: f64,
+    /// The shading's slope inside, beyond the blur's reach, outward (grey levels per px).
+    pub slope: f64,
+    /// Where the line found lies outward of the outline (px): slope · blur² / step; negative
+    /// when the edge was found inside the object.
+    pub shift_px: f64,
+    /// The inside beyond the blur's reach lies past the band's middle: the band is not resolved
+    /// and the edge could lie anywhere within the blur.
+    pub unresolved: bool,
+}
+
+impl EdgeSpread {
+    /// What the edge's position is known to (px) for blur and shading: the shift, or where the
+    /// band is not resolved, the blur itself (the peak may then lie anywhere within it).
+    pub fn systematic_px(&self) -> f64 {
+        if self.unresolved { self.blur_px.max(self.shift_px.abs()) } else { self.shift_px.abs() }
+    }
+}
+
+/// Per-station samples, reused across calls.
+#[derive(Default)]
+pub struct SpreadScratch {
+    rows: Vec<[f64; N]>,
+    column: Vec<f64>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// The blur and shading at `edge`; `other` is the conductor's other silhouette (it says which
+/// side is outside and where the middle is); `along_half_px` the averaging along the line, as in
+/// the edge search. `None` with fewer than 3 stations whose samples lie in the image, or without
+/// a step outside.
+pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scratch: &mut SpreadScratch) -> Option<EdgeSpread> {
+    let (nx, ny) = edge.line.normal();
+    let (tx, ty) = edge.line.direction();
+    let SpreadScratch { rows, column } = scratch;
+    rows.clear();
+    let mut half_width = 0.0;
+    'station: for &(px, py) in &edge.points {
+        let out = if other.distance(px + nx, py + ny).abs() > other.distance(px, py).abs() { 1.0 } else { -1.0 };
+        let mut row = [0.0; N];
+        for (i, v) in row.iter_mut().enumerate() {
+            let o = out * (i as f64 - AT as f64) / PER_PX as f64;
+            let mut acc = 0.0;
+            for k in -along_half_px..=along_half_px {
+                let Some(x) = img.sample(px + o * nx + k as f64 * tx, py + o * ny + k as f64 * ty) else { continue 'station };
+                acc += x;
+            }
+            *v = acc / (2 * along_half_px + 1) as f64;
+        }
+        half_width += 0.5 * other.distance(px, py).abs();
+        rows.push(row);
+    }
+    if rows.len() < 3 {
+        return None;
+    }
+    half_width /= rows.len() as f64;
+    // The median profile over the stations, aligned on each station's own edge point.
+    let mut esf = [0.0; N];
+    for (i, e) in esf.iter_mut().enumerate() {
+        column.clear();
+        column.extend(rows.iter().map(|r| r[i]));
+        *e = median(column);
+    }
+    let h = 1.0 / PER_PX as f64;
+    let grad = |i: usize| (esf[i + 1] - esf[i - 1]) / (2.0 * h);
+    // The peak within half a pixel of the points (they are the stations' own peaks).
+    let peak = (AT - PER_PX / 2..=AT + PER_PX / 2).max_by(|&a, &b| grad(a).abs().total_cmp(&grad(b).abs()))?;
+    let sign = grad(peak).signum();
+    // The outer half: from the peak out, while the gradient keeps the step's sign.
+    let (mut m0, mut m2) = (0.0, 0.0);
+    for j in 0..N - 1 - peak {
+        let g = sign * grad(peak + j);
+        if g <= 0.0 {
+            break;
+        }
+        let w = if j == 0 { 0.5 } else { 1.0 };
+        let d = j as f64 * h;
+        m0 += w * g * h;
+        m2 += w * g * h * d * d;
+    }
+    if m0 <= 0.0 {
+        return None;
+    }
+    let blur = (m2 / m0).sqrt();
+    // Beyond the blur's reach (2σ, and the pixel's own box and the sampling's pixel).
+    let reach = 2.0 * blur + 1.0;
+    let unresolved = reach + 1.0 > half_width || reach + 2.0 > IN_PX as f64 - 1.0;
+    let at = |d: f64| {
+        // Level at d px outward of the peak (negative: inward).
+        let x = (peak as f64 + d * PER_PX as f64).clamp(0.0, (N - 1) as f64);
+        let (i, f) = (x.floor() as usize, x.fract());
+        esf[i] + f * (esf[(i + 1).min(N - 1)] - esf[i])
+    };
+    // Outward slope inside: the level nearer the edge minus the level farther in, per px.
+    let near = reach.min(half_width);
+    let far = (reach + 2.0).min(half_width).max(near + 0.5);
+    let slope = (at(-near) - at(-far)) / (far - near);
+    // The step: the inside's level carried out to the edge along that slope, minus the
+    // background's beyond the blur.
+    let out_from = reach.min(OUT_PX as f64 - 2.0);
+    let background = (0..=4).map(|k| at(out_from + 0.5 * k as f64)).sum::<f64>() / 5.0;
+    let step = at(-near) + slope * near - background;
+    let shift = if step.abs() > 1e-9 { slope * blur * blur / step } else { 0.0 };
+    Some(EdgeSpread { blur_px: blur, step, slope, shift_px: shift, unresolved })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A horizontal band from `ya` to `yb` (rows) on a background of `bg`: inside, `mid` at the
+    /// middle and `ramp` grey levels per px more towards either limb; blurred by a Gaussian of
+    /// `sigma` px and integrated over each pixel, 8 bits. Returns the pixels, 64 columns wide.
+    fn band(ya: f64, yb: f64, bg: f64, mid: f64, ramp: f64, sigma: f64, height: usize) -> Vec<u8> {
+        let fine = 20;
+        let at = |y: f64| if y < ya || y > yb { bg } else { mid + ramp * (y - 0.5 * (ya + yb)).abs() };
+        let kernel: Vec<f64> = (-(6 * fine) as i64..=(6 * fine) as i64).map(|k| (-0.5 * (k as f64 / fine as f64 / sigma).powi(2)).exp()).collect();
+        let ksum: f64 = kernel.iter().sum();
+        let mut column = vec![0u8; height];
+        for (row, v) in column.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            for s in 0..fine {
+                let y = row as f64 - 0.5 + (s as f64 + 0.5) / fine as f64;
+                let blurred: f64 = kernel.iter().enumerate().map(|(i, w)| w * at(y + (i as f64 - 6.0 * fine as f64) / fine as f64)).sum::<f64>() / ksum;
+                acc += blurred;
+            }
+            *v = (acc / fine as f64).round().clamp(0.0, 255.0) as u8;
+        }
+        (0..height).flat_map(|r| std::iter::repeat(column[r]).take(64)).collect()
+    }
+
+    /// The row of the gradient peak near `near`, as the edge search places it (parabola vertex
+    /// through the central-difference gradient).
+    fn peak(px: &[u8], near: usize) -> f64 {
+        let v = |r: usize| px[r * 64] as f64;
+        let g = |r: usize| (0.5 * (v(r + 1) - v(r - 1))).abs();
+        let k = (near - 3..=near + 3).max_by(|&a, &b| g(a).total_cmp(&g(b))).unwrap();
+        let (gm, g0, gp) = (g(k - 1), g(k), g(k + 1));
+        k as f64 + 0.5 * (gm - gp) / (gm - 2.0 * g0 + gp)
+    }
+
+    fn edge_at(y: f64) -> EdgeFit {
+        let line = Line { theta: std::f64::consts::FRAC_PI_2, rho: y };
+        EdgeFit { line, points: (8..56).step_by(4).map(|x| (x as f64, y)).collect(), rms_px: 0.0, systematic_px: 0.0 }
+    }
+
+    #[test]
+    fn a_shaded_blurred_limb_moves_the_edge_by_the_predicted_shift() {
+        // A dark conductor against a bright sky, lighter towards its limbs (as a back-lit
+        // cylinder is): the blurred ramp pulls each gradient peak inwards.
+        let (ya, yb, sigma) = (30.0, 60.0, 1.6);
+        let px = band(ya, yb, 200.0, 40.0, 8.0, sigma, 90);
+        let img = Gray { data: &px, width: 64, height: 90 };
+        let (fa, fb) = (peak(&px, 30), peak(&px, 60));
+        let (ea, eb) = (edge_at(fa), edge_at(fb));
+        let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
+        // The found edge lies well inside the outline (outward error negative)…
+        let err_out = ya - fa;
+        assert!(err_out < -0.4, "the ramp should pull the edge in: {err_out}");
+        // …by about what blur and slope predict, and the blur is about the Gaussian's.
+        // (first order in the shift: 0.63 px predicted for 0.75 here)
+        assert!((s.shift_px - err_out).abs() < 0.1 + 0.25 * err_out.abs(), "{s:?} against {err_out}");
+        // The outer half is measured from the shifted peak, which widens it a little.
+        assert!((s.blur_px - (sigma * sigma + 1.0 / 12.0).sqrt()).abs() < 0.35, "{s:?}");
+        assert!(!s.unresolved);
+        assert!(s.systematic_px() >= 0.4);
+    }
+
+    #[test]
+    fn a_sharp_flat_band_has_no_shift() {
+        let px = band(30.0, 60.0, 200.0, 40.0, 0.0, 0.5, 90);
+        let img = Gray { data: &px, width: 64, height: 90 };
+        let (ea, eb) = (edge_at(peak(&px, 30)), edge_at(peak(&px, 60)));
+        let s = spread(&img, &eb, &ea.line, 2, &mut SpreadScratch::default()).unwrap();
+        assert!(s.shift_px.abs() < 0.05 && s.blur_px < 0.9 && !s.unresolved, "{s:?}");
+    }
+
+    #[test]
+    fn a_thin_blurred_band_is_not_resolved() {
+        // 6 px wide, σ 1.5 px: no inside beyond the blur's reach, the peaks mean little.
+        let px = band(40.0, 46.0, 200.0, 40.0, 6.0, 1.5, 90);
+        let img = Gray { data: &px, width: 64, height: 90 };
+        let (ea, eb) = (edge_at(peak(&px, 40)), edge_at(peak(&px, 46)));
+        let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
+        assert!(s.unresolved && s.systematic_px() >= 1.0, "{s:?}");
+    }
+}
