@@ -40,10 +40,18 @@ pub struct EdgeSpread {
 }
 
 impl EdgeSpread {
-    /// What the edge's position is known to (px) for blur and shading: the shift, or where the
-    /// band is not resolved, the blur itself (the peak may then lie anywhere within it).
+    /// What the edge's position is known to (px) for blur and shading: the shift; where the band
+    /// is not resolved, or the step is no larger than what the shading changes across the blur
+    /// (2σ), the step cannot be told from a bend of the shading, and the outline may lie anywhere
+    /// within the blur or out to where the shading, carried on, meets the background.
     pub fn systematic_px(&self) -> f64 {
-        if self.unresolved { self.blur_px.max(self.shift_px.abs()) } else { self.shift_px.abs() }
+        let shading_across_blur = self.slope.abs() * 2.0 * self.blur_px;
+        if self.unresolved || self.step.abs() <= shading_across_blur {
+            let to_background = if self.slope.abs() > 1e-9 { self.step.abs() / self.slope.abs() } else { 0.0 };
+            self.blur_px.max(self.shift_px.abs()).max(to_background.min(2.0 * self.blur_px))
+        } else {
+            self.shift_px.abs()
+        }
     }
 }
 
@@ -217,5 +225,15 @@ mod tests {
         let (ea, eb) = (edge_at(peak(&px, 40)), edge_at(peak(&px, 46)));
         let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
         assert!(s.unresolved && s.systematic_px() >= 1.0, "{s:?}");
+    }
+
+    #[test]
+    fn a_weak_step_on_a_strong_shading_is_not_trusted() {
+        // A limb lit almost to the sky's level: a step of 10 on a ramp of 10 per px.
+        let px = band(30.0, 60.0, 200.0, 40.0, 10.0, 1.2, 90);
+        let img = Gray { data: &px, width: 64, height: 90 };
+        let (ea, eb) = (edge_at(peak(&px, 30)), edge_at(peak(&px, 60)));
+        let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
+        assert!(!s.unresolved && s.systematic_px() >= s.blur_px, "{s:?}");
     }
 }
