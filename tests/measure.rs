@@ -260,7 +260,7 @@ fn a_band_that_one_camera_alone_sees_wider_gives_no_number() {
     assert!(checks.left.edges_judged + checks.right.edges_judged >= 3, "{checks:?}");
 }
 
-/// The board's aim: with the conductor expected along the image's x axis (default ± 40°), a line
+/// The board's aim: with the conductor expected along the image's x axis (default ± 20°), a line
 /// at 90° is never a candidate; with the aim turned to 90° the horizontal conductor is not seen.
 #[test]
 fn a_line_outside_the_boards_aim_is_not_the_conductor() {
@@ -275,6 +275,34 @@ fn a_line_outside_the_boards_aim_is_not_the_conductor() {
     assert_eq!((m.quality, m.reason), (Quality::Invalid, Reason::ConductorNotFound));
     let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut d);
     assert_eq!(m.quality, Quality::Ok, "{m:?}");
+}
+
+/// A lattice member crossing in front of the conductor at 30° in the image is a cylinder that
+/// explains both images as well as the conductor does: only the aim tells them apart. Within the
+/// default aim (0 ± 20°) it is never measured; let in (± 40°, the default before 2026-12-19,
+/// when randomized seeds 92 and 165 gave the member's 26.4 and 37.5 mm `ok`) it is.
+#[test]
+fn a_member_crossing_in_front_is_not_measured_within_the_aim() {
+    let cfg = lab(1, |c| {
+        c.shape.occluder = Some(synth::OccluderConfig { depth_m: 0.7 * c.distance_m, diameter_m: 0.6 * c.diameter_m, angle_deg: 30.0, along_m: 0.0 });
+        c.look.occluder_albedo = 0.3;
+    });
+    let scene = synth::render(&cfg).expect("render");
+    let rect = Rectifier::new(&scene.calib, cfg.width, cfg.height).expect("rectifier");
+    let (mut l, mut r) = (Mat::default(), Mat::default());
+    rect.remap_pair(&scene.left, &scene.right, &mut l, &mut r).expect("remap");
+    let truth_mm = scene.truth.diameter_m * 1000.0;
+    let member_mm = 600.0 * cfg.diameter_m;
+    let mut d = Details::default();
+    let loose = MeasureConfig { axis_tolerance_deg: 40.0, ..MeasureConfig::default() };
+    let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &loose, &mut d);
+    eprintln!("± 40°: {:.2} ± {:.2} mm {:?} {:?} (conductor {truth_mm:.1}, member {member_mm:.1})", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason);
+    assert!(m.quality != Quality::Invalid && (m.diameter_mm - member_mm).abs() < 3.0, "the member was expected to be measured at ± 40°");
+    let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut d);
+    eprintln!("± 20°: {:.2} ± {:.2} mm {:?} {:?}", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason);
+    if m.quality != Quality::Invalid {
+        assert!((m.diameter_mm - truth_mm).abs() <= 3.0f64.max(3.0 * m.diameter_sigma_mm), "{:.2} ± {:.2} mm against {truth_mm:.1}", m.diameter_mm, m.diameter_sigma_mm);
+    }
 }
 
 /// Every scene of the other renderer's `scenes-b` gives a number within its bound (ok: max(3 mm,

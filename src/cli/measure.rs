@@ -41,6 +41,30 @@ pub struct MeasureArgs {
     /// that of the input image. Matches and `--annotate` stay in the full image's coordinates.
     #[arg(long, value_name = "X,Y,W,H", value_parser = parse_roi)]
     pub roi: Option<(u32, u32, u32, u32)>,
+    /// Direction of the conductor in the rectified left image (degrees from the x axis), as a
+    /// board's `[measure] axis_angle_deg` [default: 0].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true, value_parser = parse_axis_angle)]
+    pub axis_angle: Option<f64>,
+    /// Located lines farther than this from `--axis-angle` are not the conductor (degrees, 1 to
+    /// 90), as a board's `axis_tolerance_deg` [default: 20].
+    #[arg(long, value_name = "DEG", value_parser = parse_axis_tolerance)]
+    pub axis_tolerance: Option<f64>,
+}
+
+/// `--axis-angle`: a finite angle within ±180°.
+fn parse_axis_angle(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(a) if a.is_finite() && a.abs() <= 180.0 => Ok(a),
+        _ => Err(format!("{s:?} is not an angle within ±180 degrees")),
+    }
+}
+
+/// `--axis-tolerance`: 1 to 90 degrees.
+fn parse_axis_tolerance(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(a) if (1.0..=90.0).contains(&a) => Ok(a),
+        _ => Err(format!("{s:?} is not a tolerance of 1 to 90 degrees")),
+    }
 }
 
 /// `--roi X,Y,W,H`: four non-negative integers, a window of positive size.
@@ -98,6 +122,12 @@ pub fn run(args: &MeasureArgs) -> Result<(), super::CliError> {
     }
     if let Some(r) = args.ice_density {
         cfg.ice_density_kg_m3 = r;
+    }
+    if let Some(a) = args.axis_angle {
+        cfg.axis_angle_deg = a;
+    }
+    if let Some(t) = args.axis_tolerance {
+        cfg.axis_tolerance_deg = t;
     }
     let mut chain = match args.method {
         MeasureMethod::None => Chain::new(None, None),

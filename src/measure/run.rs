@@ -41,6 +41,10 @@ pub struct MeasureConfig {
     /// from the x axis).
     pub axis_angle_deg: f64,
     /// Located lines farther than this from `axis_angle_deg` are not the conductor (degrees).
+    /// Default 20: a camera bolted to a tower sees its conductor's direction change by a few
+    /// degrees with sag; a lattice member or spacer crossing in front at a larger angle is a
+    /// cylinder that explains both images as well as the conductor does, and only the aim can
+    /// tell them apart (randomized seeds 92 and 165 measured such a member at 0 ± 40).
     pub axis_tolerance_deg: f64,
     /// A degraded answer whose 1σ diameter uncertainty exceeds this (mm), or a quarter of the
     /// diameter, says nothing an operator can use: it is invalid (`high_spread`) instead.
@@ -61,7 +65,7 @@ impl Default for MeasureConfig {
             locate_width_px: 640,
             min_mean_grey: 12.0,
             axis_angle_deg: 0.0,
-            axis_tolerance_deg: 40.0,
+            axis_tolerance_deg: 20.0,
             max_sigma_degraded_mm: 10.0,
         }
     }
