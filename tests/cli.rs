@@ -155,6 +155,24 @@ fn measure_roi_measures_inside_the_window_and_a_window_off_the_image_exits_2() {
     }
 }
 
+#[test]
+fn measure_aim_turned_away_from_the_conductor_finds_none_and_a_bad_aim_exits_2() {
+    let fx = crate::common::fixtures().join("lab-1");
+    let run = |extra: &[&str]| icesight().args(["measure", "--json", "--method", "none", "--calib"]).arg(fx.join("calib.yml")).arg(fx.join("left.png")).arg(fx.join("right.png")).args(extra).output().unwrap();
+    let o = run(&["--axis-angle", "-90", "--axis-tolerance", "30"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!((v["quality"].as_str(), v["reason"].as_str()), (Some("invalid"), Some("conductor_not_found")), "{v}");
+    let o = run(&["--axis-angle", "3", "--axis-tolerance", "10"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["quality"], "ok", "{v}");
+    for bad in [&["--axis-angle", "200"][..], &["--axis-angle", "x"], &["--axis-tolerance", "0"], &["--axis-tolerance", "95"]] {
+        let o = run(bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(!o.stderr.is_empty());
+    }
+}
+
 /// Issue 14's real-photograph target: Middlebury 2014 `Pipes` (quarter size), the long horizontal
 /// pipe in the window x 160–520, y 320–420 of im0.png, D = 126.9 mm at 4.22 m (a cylinder fitted
 /// to the structured-light disparities); measured through `measure --roi` with the scene's own
