@@ -40,8 +40,10 @@ pub struct EvalArgs {
     /// with `--random N` on N randomized scenes rendered in memory.
     #[arg(long, requires = "random")]
     pub measure: bool,
-    /// Render and measure N randomized scenes (seeds S, S+1, …; `--measure`).
-    #[arg(long, value_name = "N", requires = "measure", conflicts_with = "dirs")]
+    /// Render N randomized scenes in memory (seeds S, S+1, …) and run every key-point method on
+    /// each (or `--method`), a match true within 2 px of the scene's exact correspondence: the
+    /// paper's table per rig; with `--measure`, measure each instead.
+    #[arg(long, value_name = "N", conflicts_with = "dirs")]
     pub random: Option<usize>,
     /// First seed of `--random`.
     #[arg(long, default_value_t = 1)]
@@ -53,9 +55,10 @@ pub struct EvalArgs {
     /// `icesight measure` reads (left.png, right.png, calib.yml, truth.json, answer.json).
     #[arg(long, value_name = "DIR")]
     pub dump: Option<PathBuf>,
-    /// Method, a comma-separated list, or `all` (the paper's Table 1 over every method).
-    #[arg(long, default_value = "icesight", value_parser = parse_method_set)]
-    pub method: MethodSet,
+    /// Method, a comma-separated list, or `all` (the paper's Table 1 over every method)
+    /// [default: icesight; with `--random` and no `--measure`: all].
+    #[arg(long, value_parser = parse_method_set)]
+    pub method: Option<MethodSet>,
     /// Folder for PNG figures: precision/recall/f1/time per pair and per method, and annotated
     /// key point / inlier images for every pair and method.
     #[arg(long, value_name = "OUT")]
@@ -77,12 +80,15 @@ pub fn run(args: &EvalArgs) -> Result<(), CliError> {
     if !args.events.is_empty() {
         return run_events(args);
     }
-    if let Some(count) = args.random {
-        return run_random(args, count);
+    match (args.random, args.measure) {
+        (Some(count), true) => return run_random(args, count),
+        (Some(count), false) => return run_random_matches(args, count),
+        _ => {}
     }
     let stages = args.stages.iter().map(|s| parse_stage(s)).collect::<Result<Vec<_>, _>>()?;
     let icesight_config = args.config.as_deref().map(load_pipeline_config).transpose()?;
-    let opts = EvalOptions { methods: args.method.0.clone(), stages, plots: args.plots.clone(), icesight_config };
+    let methods = args.method.as_ref().map_or_else(|| vec![Method::Icesight], |m| m.0.clone());
+    let opts = EvalOptions { methods, stages, plots: args.plots.clone(), icesight_config };
     let report = evaluate_dirs(&args.dirs, &opts).map_err(|e| CliError::Input(e.to_string()))?;
     if args.json {
         let text = serde_json::to_string_pretty(&report).map_err(|e| CliError::Internal(e.to_string()))?;
@@ -156,6 +162,43 @@ fn run_random(args: &EvalArgs, count: usize) -> Result<(), CliError> {
         if !f.is_empty() {
             println!("\nwrong and invalid answers (replay: icesight synth --randomize DIR --seed N):\n{f}");
         }
+    }
+    Ok(())
+}
+
+/// `icesight eval --random N`: every method's key-point matches on N randomized scenes, the
+/// table per rig (lab, field, all), or every scene's scores as JSON; progress on stderr.
+fn run_random_matches(args: &EvalArgs, count: usize) -> Result<(), CliError> {
+    use crate::eval::random_match;
+    if count == 0 {
+        return Err(CliError::Input("--random needs at least one scene".into()));
+    }
+    let stages = args.stages.iter().map(|s| parse_stage(s)).collect::<Result<Vec<_>, _>>()?;
+    let methods = args.method.as_ref().map_or_else(|| Method::ALL.to_vec(), |m| m.0.clone());
+    let opts = random_match::MatchOptions { count, first_seed: args.seed, preset: args.preset, methods: methods.clone(), stages };
+    let t0 = std::time::Instant::now();
+    let mut done = 0;
+    let records = random_match::run_random_matches(&opts, |r| {
+        done += 1;
+        let scores = r.outcomes.iter().map(|o| format!("{} {}/{} ({})", o.method.name(), o.score.tp, o.score.tp + o.score.fp, o.score.conductor_tp)).collect::<Vec<_>>().join(", ");
+        eprintln!("[{done}/{count}] seed {} {}: true/judged (conductor) {scores}; {:.1} s render", r.seed, r.class.label(), r.render_s);
+    })
+    .map_err(|e| CliError::Internal(e.to_string()))?;
+    let elapsed = t0.elapsed().as_secs_f64();
+    if args.json {
+        let rigs: std::collections::BTreeMap<_, _> = random_match::rigs(&records, &methods).into_iter().collect();
+        let doc = serde_json::json!({
+            "first_seed": args.seed,
+            "count": count,
+            "tolerance_px": crate::eval::TOLERANCE_PX,
+            "elapsed_s": elapsed,
+            "rigs": rigs,
+            "scenes": records,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc).map_err(|e| CliError::Internal(e.to_string()))?);
+    } else {
+        println!("{}", random_match::table(&records, &methods));
+        println!("{count} scenes from seed {} in {elapsed:.0} s", args.seed);
     }
     Ok(())
 }

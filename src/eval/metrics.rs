@@ -39,6 +39,8 @@ pub struct PairScore {
     pub f1: f64,
     /// True positives whose left point is on the conductor.
     pub conductor_tp: usize,
+    /// False positives whose left point is on the conductor.
+    pub conductor_fp: usize,
     /// Diagnosis of the false negatives: a correct tentative match removed by refinement.
     pub fn_refined_out: usize,
     /// False negatives whose tentative match went to a wrong right point.
@@ -106,7 +108,12 @@ pub fn score(result: &MatchResult, truth: &dyn GroundTruth, tol: f64) -> PairSco
                     s.conductor_tp += 1;
                 }
             }
-            _ => s.fp += 1,
+            _ => {
+                s.fp += 1;
+                if truth.on_conductor(m.left[0], m.left[1]) {
+                    s.conductor_fp += 1;
+                }
+            }
         }
     }
     // The tentative match of each left point (first by distance) for the FN diagnosis.

@@ -8,6 +8,7 @@ pub mod event_score;
 pub mod metrics;
 pub mod plots;
 pub mod random;
+pub mod random_match;
 pub mod random_report;
 pub mod report;
 pub mod run;

@@ -213,10 +213,28 @@ fn record(scene: &Scene, m: Measurement, render_s: f64, measure_s: f64) -> Scene
 /// Renders and measures the scenes; `progress` is called after each one.
 pub fn run_random(opts: &RandomOptions, mut progress: impl FnMut(&SceneRecord)) -> Result<Vec<SceneRecord>, RandomEvalError> {
     let mut chain = Chain::for_method(Method::Icesight).map_err(|e| RandomEvalError::Chain(e.to_string()))?.with_lanes(Lanes::for_threads(-1));
-    let seeds: Vec<u64> = (0..opts.count as u64).map(|i| opts.first_seed.wrapping_add(i)).collect();
-    let preset = opts.preset;
-    let mut out = Vec::with_capacity(seeds.len());
-    // One scene rendered ahead on its own thread while the current one is measured.
+    let mut out = Vec::with_capacity(opts.count);
+    render_ahead(opts.count, opts.first_seed, opts.preset, |scene, render_s| {
+        let t0 = Instant::now();
+        let m = measure_scene(&mut chain, &scene);
+        let rec = record(&scene, m, render_s, t0.elapsed().as_secs_f64());
+        if let Some(dir) = &opts.dump {
+            if rec.verdict != Verdict::Right {
+                dump(dir, &scene, &rec)?;
+            }
+        }
+        progress(&rec);
+        out.push(rec);
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// Renders the scenes of seeds `first_seed`, `first_seed + 1`, … (`count` of them) and hands
+/// each to `each` with its render time (s); the next scene renders on its own thread while the
+/// current one is used. Stops at the first error.
+pub fn render_ahead(count: usize, first_seed: u64, preset: Option<Preset>, mut each: impl FnMut(Scene, f64) -> Result<(), RandomEvalError>) -> Result<(), RandomEvalError> {
+    let seeds: Vec<u64> = (0..count as u64).map(|i| first_seed.wrapping_add(i)).collect();
     let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Result<Scene, crate::synth::SynthError>, f64)>(1);
     std::thread::scope(|s| -> Result<(), RandomEvalError> {
         s.spawn(move || {
@@ -228,22 +246,15 @@ pub fn run_random(opts: &RandomOptions, mut progress: impl FnMut(&SceneRecord)) 
                 }
             }
         });
+        // Owned here, so that an early return drops it before the scope joins the renderer,
+        // whose next send then fails and ends it (borrowed, it would block the join forever).
+        let rx = rx;
         for (seed, scene, render_s) in rx.iter() {
             let scene = scene.map_err(|source| RandomEvalError::Render { seed, source })?;
-            let t0 = Instant::now();
-            let m = measure_scene(&mut chain, &scene);
-            let rec = record(&scene, m, render_s, t0.elapsed().as_secs_f64());
-            if let Some(dir) = &opts.dump {
-                if rec.verdict != Verdict::Right {
-                    dump(dir, &scene, &rec)?;
-                }
-            }
-            progress(&rec);
-            out.push(rec);
+            each(scene, render_s)?;
         }
         Ok(())
-    })?;
-    Ok(out)
+    })
 }
 
 /// Writes a scene folder `DIR/seed-N` with the measurement beside it (`answer.json`).

@@ -18,8 +18,15 @@ pub struct MethodSummary {
     pub pairs: usize,
     /// Pairs that failed (bad input or pipeline error).
     pub failed: usize,
-    /// Precision.
+    /// Precision (a pair that kept nothing counts as 0).
     pub precision: MeanSd,
+    /// Precision over the pairs that kept at least one match (a pair without matches has no
+    /// wrong one; the conductor share below counts it as a miss).
+    pub precision_kept: MeanSd,
+    /// Pairs that kept no match with known truth.
+    pub empty: usize,
+    /// Σ TP / Σ (TP + FP) over all pairs.
+    pub pooled_precision: f64,
     /// Recall.
     pub recall: MeanSd,
     /// F1.
@@ -60,8 +67,13 @@ impl EvalReport {
                         (name, mean)
                     })
                     .collect();
+                let scored: Vec<&&PairOutcome> = v.iter().filter(|o| o.score.tp + o.score.fp > 0).collect();
+                let (tp, fp) = v.iter().fold((0, 0), |(t, f), o| (t + o.score.tp, f + o.score.fp));
                 MethodSummary {
                     method: m,
+                    precision_kept: MeanSd::of(&scored.iter().map(|o| o.score.precision).collect::<Vec<_>>()),
+                    empty: v.len() - scored.len(),
+                    pooled_precision: if tp + fp > 0 { tp as f64 / (tp + fp) as f64 } else { 0.0 },
                     pairs: v.len(),
                     failed: v.len() - ok.len(),
                     precision: col(&|o| o.score.precision),

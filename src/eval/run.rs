@@ -107,7 +107,7 @@ pub fn evaluate_pair(pair: &Pair, method: Method, pipeline: &mut Pipeline, rect:
 }
 
 /// A pipeline per method with the stage switches applied.
-fn pipelines(opts: &EvalOptions) -> Result<Vec<(Method, Pipeline)>, EvalError> {
+pub(crate) fn pipelines(opts: &EvalOptions) -> Result<Vec<(Method, Pipeline)>, EvalError> {
     let mut v = Vec::new();
     for &m in &opts.methods {
         let mut cfg = match (&opts.icesight_config, m) {

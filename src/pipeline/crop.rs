@@ -7,6 +7,7 @@
 //! backdrop the largest bright blob is the sky, which holds most of the border; the conductor
 //! touches it only at its two ends.
 
+use super::crop_lines::LineCrop;
 use super::{check_range, PipelineError};
 use opencv::core::{self, Mat, Rect, Size};
 use opencv::imgproc;
@@ -53,6 +54,16 @@ pub struct CropConfig {
     pub mask_features: bool,
     /// Erosion of the detection mask at full input resolution (px, scaled by `s`). Default 8.
     pub mask_erode_px: f64,
+    /// Crop to the conductor's two silhouettes as the measurement locates them (a pair of long
+    /// near-parallel edges, `crop_lines.rs`), and fall back to the threshold component only when
+    /// none is found. Default false (the `icesight` preset: true).
+    pub lines: bool,
+    /// With `lines`: the share of the band's half-width left out of the detection mask at each
+    /// silhouette (unitless, 0..1). Default 0.3.
+    pub lines_inset: f64,
+    /// With `lines`: width of the copy the lines are found on (px), the measurement's
+    /// `locate_width_px`. Default 640.
+    pub lines_work_width_px: i32,
 }
 
 impl Default for CropConfig {
@@ -70,6 +81,9 @@ impl Default for CropConfig {
             min_area_fraction: 0.002,
             mask_features: true,
             mask_erode_px: 8.0,
+            lines: false,
+            lines_inset: 0.3,
+            lines_work_width_px: 640,
         }
     }
 }
@@ -85,7 +99,9 @@ impl CropConfig {
         check_range("crop.max_border_fraction", self.max_border_fraction, 0.0, 1.0)?;
         check_range("crop.min_elongation", self.min_elongation, 1.0, 1000.0)?;
         check_range("crop.min_area_fraction", self.min_area_fraction, 0.0, 1.0)?;
-        check_range("crop.mask_erode_px", self.mask_erode_px, 0.0, 200.0)
+        check_range("crop.mask_erode_px", self.mask_erode_px, 0.0, 200.0)?;
+        check_range("crop.lines_inset", self.lines_inset, 0.0, 0.95)?;
+        check_range("crop.lines_work_width_px", self.lines_work_width_px as f64, 64.0, 8192.0)
     }
 }
 
@@ -127,21 +143,53 @@ pub struct Cropper {
     mask_small: Mat,
     eroded: Mat,
     mask: Mat,
+    lines: LineCrop,
+    from_lines: bool,
 }
 
 impl Cropper {
     /// Finds the conductor crop of an 8-bit image (1 or 3 channels). `scale` is `s`.
     pub fn find(&mut self, cfg: &CropConfig, src: &Mat, scale: f64) -> Result<Crop, PipelineError> {
+        self.find_side(cfg, src, scale, false)
+    }
+
+    /// As [`Cropper::find`]; with `right`, the right image of the pair whose left image was
+    /// the previous call (the `lines` crop then keeps the bands as wide as the left's, see
+    /// [`LineCrop::find_right`], or detects in the whole image).
+    pub fn find_side(&mut self, cfg: &CropConfig, src: &Mat, scale: f64, right: bool) -> Result<Crop, PipelineError> {
         let full = Crop { rect: Rect::new(0, 0, src.cols(), src.rows()), found: false, elongation: 1.0, masked: false };
+        self.from_lines = false;
         if !cfg.enabled || src.cols() < 8 || src.rows() < 8 {
             return Ok(full);
         }
-        let grey: &Mat = if src.channels() == 1 {
+        let grey: &Mat = if src.channels() == 1 && src.is_continuous() {
             src
+        } else if src.channels() == 1 {
+            src.copy_to(&mut self.grey)?;
+            &self.grey
         } else {
             imgproc::cvt_color(src, &mut self.grey, imgproc::COLOR_RGB2GRAY, 0)?;
             &self.grey
         };
+        if cfg.lines {
+            let found = if right { self.lines.find_right(grey, cfg.lines_work_width_px, cfg.margin_px * scale)? } else { self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, cfg.margin_px * scale)? };
+            if let Some(c) = found {
+                self.from_lines = cfg.mask_features;
+                let elongation = (c.rect.width.max(c.rect.height) as f64 / c.width_px.max(1.0)).max(1.0);
+                return Ok(Crop { rect: c.rect, found: true, elongation, masked: self.from_lines });
+            }
+            if right {
+                return Ok(full);
+            }
+            if cfg.mask_features {
+                // No conductor located: no key points. A threshold component here is background
+                // (a patch of wall, sky between leaves), whose matches the measurement does not
+                // use and whose occlusion edges make most of the wrong ones.
+                self.lines.clear_mask(src.cols(), src.rows())?;
+                self.from_lines = true;
+                return Ok(Crop { masked: true, ..full });
+            }
+        }
         let f = (src.cols() as f64 / cfg.work_width_px as f64).max(1.0);
         let size = Size::new(((src.cols() as f64 / f).round() as i32).max(8), ((src.rows() as f64 / f).round() as i32).max(8));
         imgproc::resize(grey, &mut self.small, size, 0.0, 0.0, imgproc::INTER_AREA)?;
@@ -226,7 +274,11 @@ impl Cropper {
 
     /// The detection mask of the last crop (crop-sized, 255 = detect), when `Crop::masked`.
     pub fn mask(&self) -> &Mat {
-        &self.mask
+        if self.from_lines {
+            self.lines.mask()
+        } else {
+            &self.mask
+        }
     }
 
     /// Rebuilds the chosen component, erodes it and scales it to the crop rectangle.

@@ -108,8 +108,12 @@ pub const GENERAL_UNIQUENESS: f64 = 0.75;
 /// issue 3's 2 px, the accuracy a match is judged correct by.
 pub const GENERAL_WINDOWS_AGREE_PX: f64 = 2.0;
 
+/// The `icesight` preset's distinctness of the correlation peak (see [`RefineConfig::flank_ratio`]):
+/// Lowe's 0.75 on patch distances.
+pub const ICESIGHT_FLANK_RATIO: f64 = 0.75;
+
 /// Names accepted by [`PipelineConfig::set_stage`].
-pub const STAGE_NAMES: [&str; 17] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine", "mutual", "uniqueness", "subpixel", "consensus", "windows"];
+pub const STAGE_NAMES: [&str; 19] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine", "mutual", "uniqueness", "subpixel", "consensus", "windows", "flank", "lines"];
 
 impl PipelineConfig {
     /// The settings of a named method. The stage structs' defaults are icesight's choices; the
@@ -117,7 +121,8 @@ impl PipelineConfig {
     pub fn preset(method: Method) -> PipelineConfig {
         let full = PreprocessConfig { scale: 1.0, ..PreprocessConfig::default() };
         let off = EnhanceConfig { enabled: false, ..EnhanceConfig::default() };
-        let bbox_crop = CropConfig { mask_features: false, ..CropConfig::default() };
+        // The paper's crop: the threshold component's bounding box, unmasked.
+        let bbox_crop = CropConfig { mask_features: false, lines: false, ..CropConfig::default() };
         let base = PipelineConfig {
             preprocess: full.clone(),
             enhance: off,
@@ -141,10 +146,10 @@ impl PipelineConfig {
             Method::Icesight => PipelineConfig {
                 preprocess: PreprocessConfig::default(),
                 enhance: EnhanceConfig::default(),
-                crop: CropConfig::default(),
+                crop: CropConfig { lines: true, ..CropConfig::default() },
                 features: FeatureConfig::default(),
                 matching: MatchConfig::default(),
-                refine: RefineConfig::default(),
+                refine: RefineConfig { flank_ratio: ICESIGHT_FLANK_RATIO, ..RefineConfig::default() },
                 crop_first: true,
             },
             Method::General => PipelineConfig {
@@ -189,6 +194,15 @@ impl PipelineConfig {
             "refine" => &mut self.refine.enabled,
             "mutual" => &mut self.matching.cross_check,
             "subpixel" => &mut self.refine.subpixel,
+            "lines" => &mut self.crop.lines,
+            "flank" => {
+                self.refine.flank_ratio = match (on, self.refine.flank_ratio > 0.0) {
+                    (false, _) => 0.0,
+                    (true, true) => self.refine.flank_ratio,
+                    (true, false) => ICESIGHT_FLANK_RATIO,
+                };
+                return Ok(());
+            }
             "uniqueness" | "consensus" | "windows" => {
                 let (field, default) = match name {
                     "uniqueness" => (&mut self.refine.uniqueness, GENERAL_UNIQUENESS),
@@ -206,7 +220,7 @@ impl PipelineConfig {
             _ => return Err(PipelineError::Config { field: "stage", message: format!("unknown stage {name:?}; known: {}", STAGE_NAMES.join(", ")) }),
         };
         *flag = on;
-        if on && !matches!(name, "preprocess" | "crop" | "features" | "matching" | "refine" | "mutual" | "subpixel") {
+        if on && !matches!(name, "preprocess" | "crop" | "lines" | "features" | "matching" | "refine" | "mutual" | "subpixel") {
             e.enabled = true;
         }
         Ok(())
@@ -353,7 +367,7 @@ impl Pipeline {
             let masked;
             let (crop, img): (Rect, &Mat) = if cfg.crop_first || !enhance {
                 let t = Instant::now();
-                let c = self.cropper.find(&cfg.crop, &self.work[side], s)?;
+                let c = self.cropper.find_side(&cfg.crop, &self.work[side], s, side == 1)?;
                 masked = c.masked;
                 let crop = c.rect;
                 out.timings.crop_ms += ms_since(t);
@@ -374,7 +388,7 @@ impl Pipeline {
                 out.timings.enhance_ms += ms_since(t);
                 add(&mut out.timings.enhance_stages_ms, self.enh.stage_ms());
                 let t = Instant::now();
-                let c = self.cropper.find(&cfg.crop, &self.enhanced[side], s)?;
+                let c = self.cropper.find_side(&cfg.crop, &self.enhanced[side], s, side == 1)?;
                 masked = c.masked;
                 let crop = c.rect;
                 out.timings.crop_ms += ms_since(t);

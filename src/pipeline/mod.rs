@@ -6,8 +6,10 @@
 //! [`MatchResult`] is in the *input* image's pixels (before rectification, scaling and crop).
 
 pub mod crop;
+pub mod crop_lines;
 pub mod enhance;
 pub mod features;
+mod flank;
 pub mod geometry;
 pub mod matching;
 pub mod method;

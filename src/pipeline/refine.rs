@@ -104,6 +104,13 @@ pub struct RefineConfig {
     /// the nearer surface and take its disparity for a point of the farther one; a patch that
     /// lies on one side of the edge does not. 0 disables (default).
     pub windows_agree_px: f64,
+    /// Distinctness of the correlation peak (`flank.rs`): with ρ₂ the best correlation anywhere
+    /// on the band's disparity range more than `flank_px` from the peak (its own flanks
+    /// included, not only other local maxima as in `uniqueness`), keep the match when
+    /// √((1 − ρ₁)/(1 − ρ₂)) < this. 0 disables (default); the `icesight` preset uses Lowe's 0.75.
+    pub flank_ratio: f64,
+    /// Distance from the peak beyond which the flank test looks (px, working image). Default 2.
+    pub flank_px: i64,
 }
 
 impl Default for RefineConfig {
@@ -131,6 +138,8 @@ impl Default for RefineConfig {
             min_peak_curvature: 0.005,
             uniqueness: 0.0,
             windows_agree_px: 0.0,
+            flank_ratio: 0.0,
+            flank_px: 2,
         }
     }
 }
@@ -160,7 +169,9 @@ impl RefineConfig {
         check_range("refine.fill_min_ncc", self.fill_min_ncc, -1.0, 1.0)?;
         check_range("refine.min_peak_curvature", self.min_peak_curvature, 0.0, 4.0)?;
         check_range("refine.uniqueness", self.uniqueness, 0.0, 1.0)?;
-        check_range("refine.windows_agree_px", self.windows_agree_px, 0.0, 100.0)
+        check_range("refine.windows_agree_px", self.windows_agree_px, 0.0, 100.0)?;
+        check_range("refine.flank_ratio", self.flank_ratio, 0.0, 1.0)?;
+        check_range("refine.flank_px", self.flank_px as f64, 1.0, 64.0)
     }
 }
 
@@ -209,7 +220,7 @@ impl Refiner {
             (Model::Epipolar, Some(b)) => {
                 let b = Band { half_px: cfg.row_tol_px * scale, ..*b };
                 let mut confirmed = false;
-                let correlate = cfg.subpixel || cfg.uniqueness > 0.0 || cfg.windows_agree_px > 0.0;
+                let correlate = cfg.subpixel || cfg.uniqueness > 0.0 || cfg.windows_agree_px > 0.0 || cfg.flank_ratio > 0.0;
                 if let (true, Some((li, ri))) = (correlate, images) {
                     if li.typ() == opencv::core::CV_8UC1 && ri.typ() == opencv::core::CV_8UC1 {
                         subpixel(cfg, &b, li, ri, left, right, weak, &mut self.scores)?;
@@ -345,7 +356,7 @@ impl Refiner {
 
 /// Zero-mean normalised cross-correlation of two `(2h+1)²` patches centred at integer pixels;
 /// `None` when a patch leaves the image or is flat.
-fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by): (i64, i64), h: i64) -> Option<f64> {
+pub(super) fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by): (i64, i64), h: i64) -> Option<f64> {
     let inside = |x: i64, y: i64| x - h >= 0 && y - h >= 0 && x + h < w as i64 && y + h < hgt as i64;
     if !inside(ax, ay) || !inside(bx, by) {
         return None;
@@ -419,6 +430,10 @@ fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f
             continue;
         }
         if cfg.uniqueness > 0.0 && !is_weak && !unique(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best) {
+            *rp = (f32::NAN, f32::NAN);
+            continue;
+        }
+        if cfg.flank_ratio > 0.0 && !super::flank::distinct(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best) {
             *rp = (f32::NAN, f32::NAN);
             continue;
         }

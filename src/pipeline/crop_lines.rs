@@ -1,0 +1,141 @@
+//! The `icesight` crop: the conductor as the measurement locates it — its two silhouettes, a
+//! pair of long near-parallel straight edges (Canny + Hough, `measure::locate`) — instead of a
+//! threshold component. A threshold splits a conductor along its shading, merges it with a sky or
+//! a wall of its own brightness, and on a textured wall or trees picks a patch of background; the
+//! silhouettes are the conductor's geometry whatever its texture, light or background.
+//!
+//! The detection mask is the band between the two lines, brought in from each silhouette by a
+//! share of the band's width (there the two views see different backgrounds behind the limb),
+//! for every band the locator proposes (up to two); the crop is their bounding box.
+
+use super::PipelineError;
+use crate::measure::locate::{Band, Hypotheses, Line, Locator};
+use opencv::core::{self, Mat, Point, Rect, Scalar, Vector, CV_8UC1};
+use opencv::imgproc;
+use opencv::prelude::*;
+
+/// Where the conductor's axis may run: the measurement's default aim (image x ± 40°).
+const AIM_TOLERANCE_DEG: f64 = 40.0;
+
+/// The band-located crop with its buffers.
+#[derive(Default)]
+pub struct LineCrop {
+    locator: Locator,
+    hyps: Hypotheses,
+    mask_full: Mat,
+    mask: Mat,
+    poly: Vector<Point>,
+    /// Widths across (px) of the bands of the last left image, for [`LineCrop::find_right`].
+    left_widths: heapless::Vec<f64, 2>,
+}
+
+/// How much wider one view's band of the same conductor may be than the other's (ratio): the
+/// widths are f·D/Z in each camera, and the two distances differ by at most the baseline.
+pub const WIDTH_AGREEMENT: f64 = 1.25;
+
+/// What [`LineCrop::find`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineCropResult {
+    /// The crop rectangle (px of the image given).
+    pub rect: Rect,
+    /// The narrowest band's width across (px of the image given).
+    pub width_px: f64,
+}
+
+/// The row where `line` crosses column `x` (the line is within 50° of horizontal).
+fn row_at(line: &Line, x: f64) -> f64 {
+    let (nx, ny) = line.normal();
+    (line.rho - nx * x) / ny
+}
+
+impl LineCrop {
+    /// Locates the conductor in `grey` (8-bit, one channel) on a copy at most `work_width` px
+    /// wide; `None` when no band is found. `inset` is the share of each band's half-width kept
+    /// out of the mask at each silhouette; `margin_px` grows the crop rectangle.
+    pub fn find(&mut self, grey: &Mat, work_width: i32, inset: f64, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
+        self.left_widths.clear();
+        let found = self.find_where(grey, work_width, inset, margin_px, |_| true)?;
+        if found.is_some() {
+            for b in self.hyps.iter() {
+                let _ = self.left_widths.push(2.0 * b.half_width_px);
+            }
+        }
+        Ok(found)
+    }
+
+    /// The right image of the pair whose left image [`LineCrop::find`] saw last: only bands
+    /// within [`WIDTH_AGREEMENT`] of a left band's width, with no inset (the left mask already
+    /// keeps the left points off the silhouettes; a right point there only competes). `None`
+    /// when none agrees — the right conductor may run out of the frame (a vertical baseline
+    /// moves it by the disparity) — and the caller detects in the whole right image.
+    pub fn find_right(&mut self, grey: &Mat, work_width: i32, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
+        let left = self.left_widths.clone();
+        self.find_where(grey, work_width, 0.0, margin_px, |b| {
+            let w = 2.0 * b.half_width_px;
+            left.iter().any(|&l| w <= WIDTH_AGREEMENT * l && l <= WIDTH_AGREEMENT * w)
+        })
+    }
+
+    fn find_where(&mut self, grey: &Mat, work_width: i32, inset: f64, margin_px: f64, keep_band: impl Fn(&Band) -> bool) -> Result<Option<LineCropResult>, PipelineError> {
+        self.locator.aim = Some((90f64.to_radians(), AIM_TOLERANCE_DEG.to_radians()));
+        if self.locator.locate(grey, work_width, &mut self.hyps).is_err() {
+            // ConductorNotFound, or an image the locator cannot read: no band, the caller's fallback.
+            return Ok(None);
+        }
+        self.hyps.retain(|b| keep_band(b));
+        let (w, h) = (grey.cols(), grey.rows());
+        self.mask_full = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut narrowest = f64::INFINITY;
+        for band in self.hyps.iter() {
+            let Band { edge_a, edge_b, half_width_px, .. } = *band;
+            if edge_a.normal().1.abs() < 1e-3 || edge_b.normal().1.abs() < 1e-3 {
+                continue;
+            }
+            narrowest = narrowest.min(2.0 * half_width_px);
+            let keep = half_width_px * (1.0 - inset.clamp(0.0, 1.0));
+            let last = (w - 1) as f64;
+            // The band's inner polygon: both lines moved towards the axis, across the whole width.
+            let axis = |x: f64| 0.5 * (row_at(&edge_a, x) + row_at(&edge_b, x));
+            let half = |x: f64| 0.5 * (row_at(&edge_b, x) - row_at(&edge_a, x)).abs();
+            self.poly.clear();
+            let corners = [(0.0, -1.0), (last, -1.0), (last, 1.0), (0.0, 1.0)];
+            for (x, side) in corners {
+                let shrink = if half(x) > 0.0 { keep / half_width_px.max(1e-9) } else { 0.0 };
+                let y = axis(x) + side * half(x) * shrink;
+                self.poly.push(Point::new(x.round() as i32, y.round() as i32));
+                let outer = axis(x) + side * half(x);
+                (x0, x1) = (x0.min(x), x1.max(x));
+                (y0, y1) = (y0.min(outer), y1.max(outer));
+            }
+            imgproc::fill_convex_poly(&mut self.mask_full, &self.poly, Scalar::all(255.0), imgproc::LINE_8, 0)?;
+        }
+        if !narrowest.is_finite() {
+            return Ok(None);
+        }
+        let x0 = ((x0 - margin_px).floor().max(0.0)) as i32;
+        let y0 = ((y0 - margin_px).floor().max(0.0)) as i32;
+        let x1 = ((x1 + margin_px).ceil() as i32).min(w);
+        let y1 = ((y1 + margin_px).ceil() as i32).min(h);
+        if x1 - x0 < 8 || y1 - y0 < 8 {
+            return Ok(None);
+        }
+        let rect = Rect::new(x0, y0, x1 - x0, y1 - y0);
+        Mat::roi(&self.mask_full, rect)?.copy_to(&mut self.mask)?;
+        if core::count_non_zero(&self.mask)? == 0 {
+            return Ok(None);
+        }
+        Ok(Some(LineCropResult { rect, width_px: narrowest }))
+    }
+
+    /// Sets the mask to `w`×`h` pixels, none of them to detect in.
+    pub fn clear_mask(&mut self, w: i32, h: i32) -> Result<(), PipelineError> {
+        self.mask = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
+        Ok(())
+    }
+
+    /// The detection mask of the last crop (crop-sized, 255 = detect).
+    pub fn mask(&self) -> &Mat {
+        &self.mask
+    }
+}
