@@ -57,7 +57,8 @@ fn a_dumped_scene_carries_its_exact_truth_and_the_record_replays() {
 #[test]
 fn bad_random_usage_exits_2() {
     let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_icesight")).args(args).output().expect("runs");
-    for args in [&["eval", "--measure"][..], &["eval", "--measure", "--random", "0"], &["eval", "--random", "3"], &["eval", "--measure", "--random", "x"]] {
+    // (`eval --random N` without `--measure` is the key-point table: tests/random_match.rs.)
+    for args in [&["eval", "--measure"][..], &["eval", "--measure", "--random", "0"], &["eval", "--random", "0"], &["eval", "--measure", "--random", "x"]] {
         let o = run(args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
     }

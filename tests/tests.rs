@@ -20,6 +20,7 @@ mod pipeline;
 mod powerlines;
 mod props;
 mod random;
+mod random_match;
 mod soak_faults;
 mod stereo;
 mod surface;

@@ -64,6 +64,10 @@ pub struct CropConfig {
     /// With `lines`: width of the copy the lines are found on (px), the measurement's
     /// `locate_width_px`. Default 640.
     pub lines_work_width_px: i32,
+    /// With `lines`: a pair whose located left band is narrower than this at the working scale
+    /// is worked at the scale that makes it this wide, at most full size (px). 0 = never
+    /// (default; the `icesight` preset: `ICESIGHT_MIN_WIDTH_PX`, 30, two correlation patches).
+    pub lines_min_width_px: f64,
 }
 
 impl Default for CropConfig {
@@ -84,6 +88,7 @@ impl Default for CropConfig {
             lines: false,
             lines_inset: 0.3,
             lines_work_width_px: 640,
+            lines_min_width_px: 0.0,
         }
     }
 }
@@ -101,7 +106,8 @@ impl CropConfig {
         check_range("crop.min_area_fraction", self.min_area_fraction, 0.0, 1.0)?;
         check_range("crop.mask_erode_px", self.mask_erode_px, 0.0, 200.0)?;
         check_range("crop.lines_inset", self.lines_inset, 0.0, 0.95)?;
-        check_range("crop.lines_work_width_px", self.lines_work_width_px as f64, 64.0, 8192.0)
+        check_range("crop.lines_work_width_px", self.lines_work_width_px as f64, 64.0, 8192.0)?;
+        check_range("crop.lines_min_width_px", self.lines_min_width_px, 0.0, 1000.0)
     }
 }
 
@@ -151,6 +157,15 @@ impl Cropper {
     /// Finds the conductor crop of an 8-bit image (1 or 3 channels). `scale` is `s`.
     pub fn find(&mut self, cfg: &CropConfig, src: &Mat, scale: f64) -> Result<Crop, PipelineError> {
         self.find_side(cfg, src, scale, false)
+    }
+
+    /// The width across (px) of the narrowest conductor band the `lines` crop locates in an
+    /// 8-bit grey image, or `None`.
+    pub fn located_width(&mut self, cfg: &CropConfig, grey: &Mat) -> Result<Option<f64>, PipelineError> {
+        if grey.channels() != 1 || grey.cols() < 8 || grey.rows() < 8 {
+            return Ok(None);
+        }
+        Ok(self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, 0.0)?.map(|c| c.width_px))
     }
 
     /// As [`Cropper::find`]; with `right`, the right image of the pair whose left image was

@@ -84,7 +84,11 @@ impl LineCrop {
         }
         self.hyps.retain(|b| keep_band(b));
         let (w, h) = (grey.cols(), grey.rows());
-        self.mask_full = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
+        if self.mask_full.rows() != h || self.mask_full.cols() != w || self.mask_full.typ() != CV_8UC1 {
+            self.mask_full = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
+        } else {
+            self.mask_full.set_to(&Scalar::all(0.0), &core::no_array())?;
+        }
         let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
         let mut narrowest = f64::INFINITY;
         for band in self.hyps.iter() {
@@ -137,5 +141,76 @@ impl LineCrop {
     /// The detection mask of the last crop (crop-sized, 255 = detect).
     pub fn mask(&self) -> &Mat {
         &self.mask
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::crop::{CropConfig, Cropper};
+    use opencv::core::{Mat, Scalar, CV_8UC1};
+    use opencv::prelude::*;
+
+    /// Foliage: dark leaf blobs with bright sky between them, over a 400×300 image; with
+    /// `conductor`, a 24 px band across it, rows 138..162 at x = 0 rising 0.05 px per px (its
+    /// silhouettes at 138 − 0.05x and 162 − 0.05x), shaded as a cylinder (95 at the limbs, 155 on
+    /// the axis) under a fine diagonal texture. (A texture of stripes along the rows gives
+    /// straight edges as long as the image inside a band this shallow, and the locator takes
+    /// two of them for the silhouettes; a band without shading has no consistent profile.)
+    fn trees(conductor: bool) -> Mat {
+        let mut m = Mat::new_rows_cols_with_default(300, 400, CV_8UC1, Scalar::all(0.0)).unwrap();
+        for y in 0..300 {
+            for x in 0..400 {
+                let (xf, yf) = (x as f64, y as f64);
+                let leaf = (xf / 13.0 + 2.0 * (yf / 17.0).sin()).sin() * (yf / 11.0 + xf / 29.0).cos() > 0.15;
+                let mut v = if leaf { 55.0 } else { 205.0 } + 6.0 * ((xf * 0.9 + yf * 1.7).sin());
+                let top = 138.0 - 0.05 * xf;
+                if conductor && yf >= top && yf < top + 24.0 {
+                    v = 95.0 + 60.0 * (std::f64::consts::PI * (yf - top) / 24.0).sin() + 12.0 * (0.5 * xf + 0.9 * yf).sin() * (0.8 * xf - 0.6 * yf).cos();
+                }
+                *m.at_2d_mut::<u8>(y, x).unwrap() = v as u8;
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn located_silhouettes_crop_the_conductor_from_foliage_where_a_threshold_takes_leaves() {
+        let img = trees(true);
+        let lines = CropConfig { lines: true, margin_px: 4.0, ..CropConfig::default() };
+        let mut c = Cropper::default();
+        let crop = c.find(&lines, &img, 1.0).unwrap();
+        assert!(crop.found && crop.masked, "{crop:?}");
+        let (r, m) = (crop.rect, c.mask());
+        let at = |x: i32, y: f64| {
+            let (u, v) = (x - r.x, y.round() as i32 - r.y);
+            if u < 0 || v < 0 || u >= r.width || v >= r.height {
+                0
+            } else {
+                *m.at_2d::<u8>(v, u).unwrap()
+            }
+        };
+        for x in [20, 100, 200, 300, 380] {
+            let top = 138.0 - 0.05 * x as f64;
+            assert_eq!(at(x, top + 12.0), 255, "axis at x {x} not in the mask (crop {r:?})");
+            // Inset 0.3 of the 12 px half-width: 3.6 px kept clear inside each silhouette.
+            assert_eq!(at(x, top + 1.5), 0, "a point 1.5 px inside the top silhouette at x {x} is in the mask");
+            assert_eq!(at(x, top + 22.5), 0, "a point 1.5 px inside the bottom silhouette at x {x} is in the mask");
+            assert_eq!(at(x, top - 6.0), 0, "foliage above at x {x} is in the mask");
+        }
+        // The threshold component (the paper's crop) takes a run of leaves, not the conductor.
+        let mut t = Cropper::default();
+        let otsu = t.find(&CropConfig::default(), &img, 1.0).unwrap();
+        let centre = |y: f64| otsu.rect.y as f64 <= y && y <= (otsu.rect.y + otsu.rect.height) as f64;
+        let tm = t.mask();
+        let on_axis = [20, 100, 200, 300, 380].iter().filter(|&&x| {
+            let y = 138.0 - 0.05 * x as f64 + 12.0;
+            let (u, v) = (x - otsu.rect.x, y as i32 - otsu.rect.y);
+            otsu.masked && centre(y) && u >= 0 && u < otsu.rect.width && v >= 0 && v < otsu.rect.height && *tm.at_2d::<u8>(v, u).unwrap() == 255
+        });
+        assert!(on_axis.count() <= 1, "the threshold crop was expected to miss the conductor here ({otsu:?})");
+        // Foliage alone: no conductor located, nothing to detect in (no fallback to a leaf).
+        let crop = c.find(&lines, &trees(false), 1.0).unwrap();
+        assert!(!crop.found && crop.masked, "{crop:?}");
+        assert_eq!(opencv::core::count_non_zero(c.mask()).unwrap(), 0);
     }
 }

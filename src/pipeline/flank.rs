@@ -38,3 +38,76 @@ pub(super) fn distinct(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), 
     }
     ((1.0 - best).max(0.0) / (1.0 - second).max(1e-12)).sqrt() < cfg.flank_ratio
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::pipeline::matching::Band;
+    use crate::pipeline::refine::{RefineConfig, Refiner};
+    use opencv::core::{Mat, Scalar, CV_8UC1};
+    use opencv::prelude::*;
+
+    fn image(w: i32, h: i32, f: impl Fn(i32, i32) -> f64) -> Mat {
+        let mut m = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0)).unwrap();
+        for y in 0..h {
+            for x in 0..w {
+                *m.at_2d_mut::<u8>(y, x).unwrap() = f(x, y).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        m
+    }
+
+    /// Uniform noise in −1..1 on a grid, from a seed.
+    fn noise(w: i32, h: i32, seed: u64) -> impl Fn(i32, i32) -> f64 {
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let raw: Vec<f64> = (0..w * h)
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((state >> 33) as f64 / (1u64 << 31) as f64) * 2.0 - 1.0
+            })
+            .collect();
+        move |x, y| raw[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize]
+    }
+
+    /// Camera noise of each image (uniform in ± this many grey levels, σ 1.15).
+    const NOISE: f64 = 2.0;
+
+    /// Kept flags of matches at disparity 20 on left points along row 40 of a pair whose right
+    /// image is the left shifted by 20 px, each with its own camera noise (without it the true
+    /// disparity correlates exactly 1 and any second peak is distinct by the ratio).
+    fn kept(cfg: &RefineConfig, tex: &dyn Fn(i32, i32) -> f64) -> Vec<bool> {
+        let (nl, nr) = (noise(300, 80, 11), noise(300, 80, 13));
+        let (l, r) = (image(300, 80, |x, y| tex(x, y) + NOISE * nl(x, y)), image(300, 80, |x, y| tex(x + 20, y) + NOISE * nr(x, y)));
+        let band = Band { half_px: 2.0, min_disp: 0.0, max_disp: 60.0, vertical: false };
+        let left: Vec<(f32, f32)> = (0..13).map(|i| (90.0 + 12.0 * i as f32, 40.0)).collect();
+        let mut right: Vec<(f32, f32)> = left.iter().map(|p| (p.0 - 20.0, p.1)).collect();
+        let mut inl = Vec::new();
+        Refiner::default().refine(cfg, Some(&band), 1.0, Some((&l, &r)), &left, &mut right, &[], &mut inl).unwrap();
+        inl
+    }
+
+    #[test]
+    fn flank_rejects_streaks_along_the_epipolar_line_and_keeps_a_random_texture() {
+        // Streaks along x (a conductor's streaked ice seen with the baseline along it): each row
+        // its own level, slowly varying along the row. The correlation peak is a broad ridge
+        // that the parabola still places; 3 px off it the patch matches almost as well.
+        let (rows, along) = (noise(1, 80, 3), noise(40, 80, 5));
+        let streaks = move |x: i32, y: i32| {
+            let t = x as f64 / 60.0;
+            let (i, f) = (t.floor() as i32, t - t.floor());
+            128.0 + 70.0 * rows(0, y) + 25.0 * (along(i, y) * (1.0 - f) + along(i + 1, y) * f)
+        };
+        let cfg = RefineConfig { consistency_px: 0.0, min_peak_curvature: 0.0, flank_ratio: 0.75, ..RefineConfig::default() };
+        let without = kept(&RefineConfig { flank_ratio: 0.0, ..cfg.clone() }, &streaks);
+        assert!(without.iter().all(|&k| k), "the local correlation alone accepts the streaks: {without:?}");
+        let with = kept(&cfg, &streaks);
+        assert!(with.iter().all(|&k| !k), "the flank test must reject every match on the streaks: {with:?}");
+        // A random texture (3×3 box-averaged noise) at a tenth of the contrast: NCC and the ratio
+        // do not see the contrast.
+        let n = noise(340, 80, 7);
+        for amp in [60.0, 6.0] {
+            let random = |x: i32, y: i32| 128.0 + amp * (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))).map(|(dx, dy)| n(x + dx, y + dy)).sum::<f64>() / 9.0 * 2.0;
+            let k = kept(&cfg, &random);
+            assert!(k.iter().all(|&k| k), "amplitude {amp}: a random texture is distinct: {k:?}");
+        }
+    }
+}

@@ -112,8 +112,15 @@ pub const GENERAL_WINDOWS_AGREE_PX: f64 = 2.0;
 /// Lowe's 0.75 on patch distances.
 pub const ICESIGHT_FLANK_RATIO: f64 = 0.75;
 
+/// The `icesight` preset's narrowest working width of the located conductor (px): two
+/// correlation patches across (`refine.patch_half_px` 7: 2 × 15 px), so that a patch around a
+/// key point inside the mask lies mostly on the conductor. On `eval --random` seeds 1–60 (lab):
+/// one patch (15 px) gave 7 of 34 pairs with ≥ 30 true conductor matches and pooled precision
+/// 0.952, two 9 of 34 and 0.970, full size always 8 of 34 and 0.982 at twice the time.
+pub const ICESIGHT_MIN_WIDTH_PX: f64 = 30.0;
+
 /// Names accepted by [`PipelineConfig::set_stage`].
-pub const STAGE_NAMES: [&str; 19] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine", "mutual", "uniqueness", "subpixel", "consensus", "windows", "flank", "lines"];
+pub const STAGE_NAMES: [&str; 20] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine", "mutual", "uniqueness", "subpixel", "consensus", "windows", "flank", "lines", "min_width"];
 
 impl PipelineConfig {
     /// The settings of a named method. The stage structs' defaults are icesight's choices; the
@@ -146,7 +153,7 @@ impl PipelineConfig {
             Method::Icesight => PipelineConfig {
                 preprocess: PreprocessConfig::default(),
                 enhance: EnhanceConfig::default(),
-                crop: CropConfig { lines: true, ..CropConfig::default() },
+                crop: CropConfig { lines: true, lines_min_width_px: ICESIGHT_MIN_WIDTH_PX, ..CropConfig::default() },
                 features: FeatureConfig::default(),
                 matching: MatchConfig::default(),
                 refine: RefineConfig { flank_ratio: ICESIGHT_FLANK_RATIO, ..RefineConfig::default() },
@@ -203,6 +210,14 @@ impl PipelineConfig {
                 };
                 return Ok(());
             }
+            "min_width" => {
+                self.crop.lines_min_width_px = match (on, self.crop.lines_min_width_px > 0.0) {
+                    (false, _) => 0.0,
+                    (true, true) => self.crop.lines_min_width_px,
+                    (true, false) => ICESIGHT_MIN_WIDTH_PX,
+                };
+                return Ok(());
+            }
             "uniqueness" | "consensus" | "windows" => {
                 let (field, default) = match name {
                     "uniqueness" => (&mut self.refine.uniqueness, GENERAL_UNIQUENESS),
@@ -254,6 +269,8 @@ pub struct Pipeline {
     pr: Vec<(f32, f32)>,
     weak: Vec<bool>,
     inliers: Vec<bool>,
+    /// The working scale of the last run (`preprocess.scale`, or larger for a narrow conductor).
+    scale: f64,
 }
 
 impl Pipeline {
@@ -287,6 +304,7 @@ impl Pipeline {
             pr: Vec::new(),
             weak: Vec::new(),
             inliers: Vec::new(),
+            scale: 1.0,
         })
     }
 
@@ -304,7 +322,7 @@ impl Pipeline {
     /// The last run's kept matches in the rectified frame (unscaled), as
     /// `[x_left, y_left, x_right, y_right]`, appended to `out`.
     pub fn kept_rectified(&self, out: &mut Vec<[f64; 4]>) {
-        let s = self.cfg.preprocess.effective_scale();
+        let s = self.scale;
         for (k, &keep) in self.inliers.iter().enumerate() {
             let (Some(l), Some(r)) = (self.pl.get(k), self.pr.get(k)) else { continue };
             if keep && l.0.is_finite() && r.0.is_finite() && r.1.is_finite() {
@@ -357,11 +375,29 @@ impl Pipeline {
     /// Every stage after rectification, on the pair the stages work on.
     fn run_on(&mut self, left: &Mat, right: &Mat, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
         let cfg = &self.cfg;
-        let s = cfg.preprocess.effective_scale();
+        let mut pre_cfg = cfg.preprocess.clone();
+        let mut s = cfg.preprocess.effective_scale();
+        let min_w = cfg.crop.lines_min_width_px;
+        if cfg.crop.enabled && cfg.crop.lines && min_w > 0.0 && s < 1.0 {
+            // A conductor narrower than the correlation patch at this scale has too few key
+            // points and patches that lie mostly on the background: work this pair at the
+            // scale that makes it `min_w` wide (at most full size).
+            let t = Instant::now();
+            self.pre.apply(&pre_cfg, left, &mut self.work[0])?;
+            out.timings.preprocess_ms += ms_since(t);
+            let t = Instant::now();
+            let width = self.cropper.located_width(&cfg.crop, &self.work[0])?;
+            out.timings.crop_ms += ms_since(t);
+            if let Some(w) = width.filter(|&w| w > 0.0 && w < min_w) {
+                s = (s * min_w / w).min(1.0);
+                pre_cfg.scale = s;
+            }
+        }
+        self.scale = s;
         let inputs: [&Mat; 2] = [left, right];
         for (side, &input) in inputs.iter().enumerate() {
             let t = Instant::now();
-            let ch = self.pre.apply(&cfg.preprocess, input, &mut self.work[side])?;
+            let ch = self.pre.apply(&pre_cfg, input, &mut self.work[side])?;
             out.timings.preprocess_ms += ms_since(t);
             let enhance = cfg.enhance.any();
             let masked;
