@@ -55,8 +55,9 @@ pub struct CropConfig {
     /// Erosion of the detection mask at full input resolution (px, scaled by `s`). Default 8.
     pub mask_erode_px: f64,
     /// Crop to the conductor's two silhouettes as the measurement locates them (a pair of long
-    /// near-parallel edges, `crop_lines.rs`), and fall back to the threshold component only when
-    /// none is found. Default false (the `icesight` preset: true).
+    /// near-parallel edges, `crop_lines.rs`). When none is found: with `mask_features`, no key
+    /// points in that image (a threshold component there is background); without, the threshold
+    /// component. Default false (the `icesight` preset: true).
     pub lines: bool,
     /// With `lines`: the share of the band's half-width left out of the detection mask at each
     /// silhouette (unitless, 0..1). Default 0.3.
