@@ -268,14 +268,12 @@ fn steady(warm_up: usize, runs: usize, mut f: impl FnMut()) -> Vec<u64> {
 }
 
 /// Rust heap allocations per measurement in steady state (same-size pairs, after a warm-up),
-/// counted on the loop's own thread: none for the loop's path (rectify, measure, alarm,
-/// snapshot) and `measure_rectified` alone. The replay's PNG decoder, the `png` crate, makes a
-/// fixed count of short-lived working buffers per file (16 or 17 here, about 400 kB for a
-/// 1280×960 file, all freed before it returns; it has no way to keep them across files): the
-/// cycle must make exactly what decoding its two files alone makes, so any allocation elsewhere
-/// in the loop still fails this test. The camera's path (MJPEG through TurboJPEG, YUYV, the
-/// side-by-side split) makes none: `camera_path_makes_no_allocation`. The annotation adds a
-/// fixed count (the PNG encoder's buffers and the `opencv` crate's C strings for its text).
+/// counted on the loop's own thread: none for the whole cycle — the replay's two PNG decodes
+/// (`icesight_frames::Decoder`, its inflater and row buffers kept across files), rectify, measure,
+/// alarm, snapshot — and none for `measure_rectified` alone. The camera's path (MJPEG through
+/// TurboJPEG, YUYV, the side-by-side split) makes none either: `camera_path_makes_no_allocation`.
+/// The annotation adds a fixed count (the PNG encoder's buffers and the `opencv` crate's C
+/// strings for its text).
 ///
 /// What the counter cannot see is OpenCV's C++ heap. Output `Mat`s and `std::vector`s kept in the
 /// workspaces are reused when size and type match, so no image buffer is allocated again; inside
@@ -291,15 +289,16 @@ fn steady(warm_up: usize, runs: usize, mut f: impl FnMut()) -> Vec<u64> {
 fn steady_state_allocations_per_measurement() {
     let dir = small_scenes("device-alloc");
     let pair = dir.join("b");
-    // What the two PNG decodes of a replayed pair make by themselves, into reused buffers.
+    // The pair's two PNG decodes by themselves, with one kept decoder into reused buffers.
     let files: Vec<Vec<u8>> = ["left.png", "right.png"].iter().map(|f| std::fs::read(pair.join(f)).expect("png")).collect();
     let (mut l, mut r) = (opencv::core::Mat::default(), opencv::core::Mat::default());
+    let mut decoder = icesight::image::Decoder::new();
     let decodes = steady(3, 3, || {
-        icesight::image::decode(&files[0], icesight::image::Mode::Colour, &mut l).expect("decode");
-        icesight::image::decode(&files[1], icesight::image::Mode::Colour, &mut r).expect("decode");
+        icesight::image::decode_with(&mut decoder, &files[0], icesight::image::Mode::Colour, &mut l).expect("decode");
+        icesight::image::decode_with(&mut decoder, &files[1], icesight::image::Mode::Colour, &mut r).expect("decode");
     });
     eprintln!("the pair's two PNG decodes alone: {decodes:?} Rust heap allocations");
-    assert!(decodes.iter().all(|&n| n == decodes[0] && n <= 40), "the PNG decoder makes a fixed, small count per file: {decodes:?}");
+    assert!(decodes.iter().all(|&n| n == 0), "decoding same-size PNGs with a kept decoder must not allocate: {decodes:?}");
     let mut annotation = 0;
     for annotate in [false, true] {
         let mut cfg = config(true, 1.0, &dir);
@@ -321,7 +320,7 @@ fn steady_state_allocations_per_measurement() {
             assert!(cycle.iter().all(|&n| n == cycle[0]), "annotation: a fixed count per cycle, got {cycle:?}");
             annotation = cycle[0];
         } else {
-            assert!(cycle.iter().all(|&n| n == decodes[0]), "rectify, pipeline, measure, alarm and snapshot must not allocate, the capture only its PNG decoder's {}: {cycle:?} per cycle", decodes[0]);
+            assert!(cycle.iter().all(|&n| n == 0), "capture (two PNG decodes), rectify, pipeline, measure, alarm and snapshot must not allocate: {cycle:?} per cycle");
         }
         // The measurement alone on the same rectified pair, with its own workspace and details.
         let (l, r) = engine.rectified();
@@ -338,9 +337,8 @@ fn steady_state_allocations_per_measurement() {
         assert!(details.silhouettes.is_some() && !details.texture.is_empty(), "details filled");
         assert!(measure.iter().all(|&n| n == 0), "measure_rectified must not allocate in steady state: {measure:?} per pair");
     }
-    let own = annotation - decodes[0];
-    eprintln!("annotation alone: {own} Rust heap allocations per cycle");
-    assert!(own <= 40, "annotation: the PNG encoder's buffers and a few C strings per image, got {own}");
+    eprintln!("annotation alone: {annotation} Rust heap allocations per cycle");
+    assert!(annotation <= 40, "annotation: the PNG encoder's buffers and a few C strings per image, got {annotation}");
 }
 
 /// The camera's path in steady state: an MJPEG frame decoded by TurboJPEG into the reused BGR

@@ -67,6 +67,8 @@ pub struct Replay {
     once: bool,
     sequence: u64,
     bytes: Vec<u8>,
+    /// The PNG decoder's buffers, kept so that a steady-state replay allocates nothing.
+    decoder: image::Decoder,
     current: Option<usize>,
 }
 
@@ -78,7 +80,7 @@ impl Replay {
 
     /// A replay of an explicit list of pairs.
     pub fn from_pairs(pairs: Vec<StoredPair>, once: bool) -> Replay {
-        Replay { pairs, next: 0, once, sequence: 0, bytes: Vec::new(), current: None }
+        Replay { pairs, next: 0, once, sequence: 0, bytes: Vec::new(), decoder: image::Decoder::new(), current: None }
     }
 
     /// The pair delivered last.
@@ -91,13 +93,13 @@ impl Replay {
         &self.pairs
     }
 
-    fn decode(bytes: &mut Vec<u8>, path: &Path, out: &mut Mat) -> Result<(), CaptureError> {
+    fn decode(decoder: &mut image::Decoder, bytes: &mut Vec<u8>, path: &Path, out: &mut Mat) -> Result<(), CaptureError> {
         let corrupt = |m: String| CaptureError::Corrupt { source_name: path.display().to_string(), message: m };
         bytes.clear();
         use std::io::Read;
         let mut f = std::fs::File::open(path).map_err(|e| corrupt(e.to_string()))?;
         f.read_to_end(bytes).map_err(|e| corrupt(e.to_string()))?;
-        image::decode(bytes, Mode::Colour, out).map_err(|e| corrupt(e.to_string()))
+        image::decode_with(decoder, bytes, Mode::Colour, out).map_err(|e| corrupt(e.to_string()))
     }
 }
 
@@ -113,9 +115,9 @@ impl FrameSource for Replay {
         self.next += 1;
         self.current = Some(i);
         let p = &self.pairs[i];
-        Self::decode(&mut self.bytes, &p.left, &mut pair.left)?;
+        Self::decode(&mut self.decoder, &mut self.bytes, &p.left, &mut pair.left)?;
         pair.t_left = SystemTime::now();
-        Self::decode(&mut self.bytes, &p.right, &mut pair.right)?;
+        Self::decode(&mut self.decoder, &mut self.bytes, &p.right, &mut pair.right)?;
         pair.t_right = SystemTime::now();
         if pair.left.size()? != pair.right.size()? {
             return Err(CaptureError::WrongSize { width: pair.right.cols(), height: pair.right.rows(), expected_width: pair.left.cols(), expected_height: pair.left.rows() });

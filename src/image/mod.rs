@@ -12,7 +12,7 @@ use opencv::core::Mat;
 use opencv::prelude::*;
 use std::path::Path;
 
-pub use icesight_frames::{check_size, dimensions, ImageError, Mode, PngCompression, MAX_PIXELS, MAX_SIDE_PX};
+pub use icesight_frames::{check_size, dimensions, Decoder, ImageError, Mode, PngCompression, MAX_PIXELS, MAX_SIDE_PX};
 
 /// A `Mat` as the decoders' output: made a continuous 8-bit `Mat` of the asked size and channel
 /// count, reallocated (zeroed) only when it is not that already; released to an empty `Mat`.
@@ -41,6 +41,12 @@ impl Raster for MatRaster<'_> {
 /// On error `out` is released (empty), never left holding an older image.
 pub fn decode(bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), ImageError> {
     icesight_frames::decode(bytes, mode, &mut MatRaster(out))
+}
+
+/// [`decode`] with the buffers of `decoder`, kept across frames: decoding same-size PNG or JPEG
+/// files into the same `Mat` again then makes no Rust heap allocation (`tests/device.rs`).
+pub fn decode_with(decoder: &mut Decoder, bytes: &[u8], mode: Mode, out: &mut Mat) -> Result<(), ImageError> {
+    decoder.decode(bytes, mode, &mut MatRaster(out))
 }
 
 /// Reads and decodes an image file; errors name the file.

@@ -1,4 +1,5 @@
-//! icesight's camera and image input, without OpenCV: PNG through the `png` crate (pure Rust),
+//! icesight's camera and image input, without OpenCV: PNG decoded here over `miniz_oxide`'s
+//! inflater (interlaced files and encoding through the `png` crate; pure Rust),
 //! JPEG through libjpeg-turbo (the `turbojpeg` crate), the MJPEG header walk, YUYV → BGR and the
 //! side-by-side split, each writing into a [`Raster`]: a buffer reused across frames. icesight
 //! implements [`Raster`] for its OpenCV `Mat`; [`Frame`] is a plain `Vec<u8>` one, for the fuzz
@@ -215,16 +216,54 @@ pub fn dimensions(bytes: &[u8]) -> Result<(u32, u32), ImageError> {
     }
 }
 
-/// Decodes a PNG or JPEG held in memory into `out`, reused when it already has the size and type.
-/// On error `out` is released (empty), never left holding an older image.
+/// Decoding state kept across images, so that decoding files of one size again allocates
+/// nothing: the PNG inflater, its 64 KiB window and a few row buffers (about 90 kB at 1280 px a
+/// row). JPEG needs none here (TurboJPEG's instance lives on the C heap).
+#[derive(Default)]
+pub struct Decoder {
+    png: png::Scratch,
+}
+
+impl std::fmt::Debug for Decoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Decoder")
+    }
+}
+
+impl Decoder {
+    /// A decoder; its buffers grow to the first image's rows.
+    pub fn new() -> Decoder {
+        Decoder::default()
+    }
+
+    /// Decodes a PNG or JPEG held in memory into `out`, reused when it already has the size and
+    /// type. On error `out` is released (empty), never left holding an older image.
+    pub fn decode(&mut self, bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
+        let r = if is_png(bytes) {
+            png::decode(bytes, mode, out, &mut self.png)
+        } else if is_jpeg(bytes) {
+            jpeg::decode(bytes, mode, out)
+        } else {
+            Err(ImageError::UnknownFormat { len: bytes.len() })
+        };
+        if r.is_err() {
+            out.release();
+        }
+        r
+    }
+}
+
+/// Decodes a PNG or JPEG held in memory into `out` with a fresh [`Decoder`] (a loop decoding
+/// frame after frame keeps one instead). On error `out` is released (empty).
 pub fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
-    let r = if is_png(bytes) {
-        png::decode(bytes, mode, out)
-    } else if is_jpeg(bytes) {
-        jpeg::decode(bytes, mode, out)
-    } else {
-        Err(ImageError::UnknownFormat { len: bytes.len() })
-    };
+    Decoder::new().decode(bytes, mode, out)
+}
+
+/// A PNG decoded by the `png` crate's reader alone, the reference [`decode`]'s own PNG path is
+/// tested and fuzzed against (same pixels, or an error). Not for use: it allocates per file.
+#[doc(hidden)]
+pub fn decode_png_with_reader(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
+    let r = if is_png(bytes) { png::decode_with_reader(bytes, mode, out) } else { Err(ImageError::UnknownFormat { len: bytes.len() }) };
     if r.is_err() {
         out.release();
     }

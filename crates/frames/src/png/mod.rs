@@ -1,12 +1,16 @@
-//! PNG through the `png` crate (image-rs, pure Rust), delivering the samples imgcodecs had libpng
-//! deliver for `IMREAD_COLOR` / `IMREAD_GRAYSCALE`: palette and 1/2/4-bit grey expanded, 16 bits
+//! PNG, delivering the samples imgcodecs had libpng deliver for `IMREAD_COLOR` /
+//! `IMREAD_GRAYSCALE`: decoding in [`rows`] (buffers kept across files) or, for interlaced files,
+//! through the `png` crate's reader; encoding through the `png` crate. Palette and 1/2/4-bit grey expanded, 16 bits
 //! cut to their high byte (`png_set_strip_16`), alpha dropped (never composited), colour → grey
 //! with libpng's truncating weights, no gamma step.
 #![forbid(unsafe_code)]
 
-use super::{check_size, ImageError, Mode, PngCompression, Raster};
+use super::{ImageError, Mode, PngCompression, Raster};
 use png::{BitDepth, ColorType, Transformations};
 use std::io::{Cursor, Write};
+
+mod rows;
+pub(crate) use rows::Scratch;
 
 /// Most the decoder may hold for ancillary chunks (text, ICC profile; bytes): a file can claim
 /// any chunk length, and the pixels themselves are bounded by `MAX_PIXELS` before any is read.
@@ -22,25 +26,35 @@ fn decoder(bytes: &[u8]) -> png::Decoder<Cursor<&[u8]>> {
 
 /// Width and height (px) in the header.
 pub(super) fn dimensions(bytes: &[u8]) -> Result<(u32, u32), ImageError> {
-    let mut d = decoder(bytes);
-    let info = d.read_header_info().map_err(|e| corrupt(&e))?;
-    check_size(u64::from(info.width), u64::from(info.height))?;
-    Ok((info.width, info.height))
+    let head = rows::header(bytes)?;
+    Ok((head.width, head.height))
 }
 
-/// Decodes into `out` (8-bit BGR or grey as `mode` asks), reused when it fits. Rows are
-/// converted one at a time straight into `out` (interlaced files through one full-size buffer).
-/// The header is checked against the size limits before the decoder allocates anything for rows.
-pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
+/// Decodes into `out` (8-bit BGR or grey as `mode` asks), reused when it fits: non-interlaced
+/// files (every file a camera, the simulation or icesight writes) through [`rows`] with the
+/// buffers of `scratch`, Adam7-interlaced ones through the png crate's reader. The header is
+/// checked against the size limits before anything is allocated.
+pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster, scratch: &mut Scratch) -> Result<(), ImageError> {
+    let head = rows::header(bytes)?;
+    if head.interlaced {
+        return decode_with_reader(bytes, mode, out);
+    }
+    rows::decode(scratch, bytes, &head, mode, out)
+}
+
+/// Decodes through the png crate's `Reader` (its own buffers, 16–17 allocations a file): for
+/// Adam7-interlaced files, and as the reference [`rows`] is tested and fuzzed against.
+pub(super) fn decode_with_reader(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
+    let head = rows::header(bytes)?;
     let mut d = decoder(bytes);
     let info = d.read_header_info().map_err(|e| corrupt(&e))?;
     let (w, h, interlaced) = (info.width, info.height, info.interlaced);
-    check_size(u64::from(w), u64::from(h))?;
     // 16-bit colour read as grey: libpng weighs the 16-bit samples, then strips (below).
     let wide_grey = mode == Mode::Grey && info.bit_depth == BitDepth::Sixteen && matches!(info.color_type, ColorType::Rgb | ColorType::Rgba);
     d.set_transformations(if wide_grey { Transformations::EXPAND } else { Transformations::EXPAND | Transformations::STRIP_16 });
     let mut r = d.read_info().map_err(|e| corrupt(&e))?;
-    check_palette(r.info())?;
+    let info = r.info();
+    rows::check_palette(&head, info.palette.as_deref(), info.trns.as_ref().map_or(0, |t| t.len()))?;
     let colour = match r.output_color_type() {
         (c @ (ColorType::Grayscale | ColorType::GrayscaleAlpha | ColorType::Rgb | ColorType::Rgba), BitDepth::Eight) => Samples::Narrow(c),
         (c @ (ColorType::Rgb | ColorType::Rgba), BitDepth::Sixteen) if wide_grey => Samples::WideColour(c),
@@ -65,26 +79,6 @@ pub(super) fn decode(bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<
     }
     // The rest of the stream (the end of the zlib data, IEND) as libpng's `png_read_end` checked it.
     r.finish().map_err(|e| corrupt(&e))
-}
-
-/// Refuses an indexed image whose PLTE is not whole RGB entries, or whose tRNS has more entries
-/// than the palette, as libpng does ("invalid" PLTE / tRNS). The png crate 0.18.1 checks neither
-/// and panics expanding such a palette (an index out of range in `create_rgba_palette`; found by
-/// the `png_file` fuzz target, `tests/fuzz_regressions.rs`).
-fn check_palette(info: &png::Info) -> Result<(), ImageError> {
-    if info.color_type != ColorType::Indexed {
-        return Ok(());
-    }
-    let plte = info.palette.as_ref().map_or(0, |p| p.len());
-    let trns = info.trns.as_ref().map_or(0, |t| t.len());
-    let bad = |message: String| Err(ImageError::Corrupt { format: "PNG", message });
-    if plte % 3 != 0 {
-        return bad(format!("invalid PLTE: {plte} bytes is not whole RGB entries"));
-    }
-    if trns > plte / 3 {
-        return bad(format!("invalid tRNS: {trns} entries for a palette of {}", plte / 3));
-    }
-    Ok(())
 }
 
 /// The decoded samples of a row.
