@@ -18,6 +18,7 @@
 mod camera;
 mod jpeg;
 mod png;
+mod yuyv;
 
 pub use camera::{decode_mjpeg, decode_yuyv, jpeg_size, split_side_by_side, FrameError};
 
@@ -218,10 +219,12 @@ pub fn dimensions(bytes: &[u8]) -> Result<(u32, u32), ImageError> {
 
 /// Decoding state kept across images, so that decoding files of one size again allocates
 /// nothing: the PNG inflater, its 64 KiB window and a few row buffers (about 90 kB at 1280 px a
-/// row). JPEG needs none here (TurboJPEG's instance lives on the C heap).
+/// row), made at the first PNG, so that a decoder that only ever sees JPEGs (the MJPEG camera
+/// path, which makes a fresh one per frame through [`decode`]) allocates nothing. JPEG needs none
+/// here (TurboJPEG's instance lives on the C heap).
 #[derive(Default)]
 pub struct Decoder {
-    png: png::Scratch,
+    png: Option<png::Scratch>,
 }
 
 impl std::fmt::Debug for Decoder {
@@ -240,7 +243,7 @@ impl Decoder {
     /// type. On error `out` is released (empty), never left holding an older image.
     pub fn decode(&mut self, bytes: &[u8], mode: Mode, out: &mut impl Raster) -> Result<(), ImageError> {
         let r = if is_png(bytes) {
-            png::decode(bytes, mode, out, &mut self.png)
+            png::decode(bytes, mode, out, self.png.get_or_insert_with(png::Scratch::default))
         } else if is_jpeg(bytes) {
             jpeg::decode(bytes, mode, out)
         } else {
