@@ -105,8 +105,9 @@ fn yuyv_is_wrapped_converted_and_length_checked() {
 }
 
 /// The YUYV conversion (pure Rust, in icesight-frames) gives OpenCV's pixels exactly: every Y,
-/// U and V value, sizes with and without row padding, against `cvtColor(COLOR_YUV2BGR_YUYV)` on
-/// the same bytes.
+/// U and V value, sizes with and without row padding, widths that are whole 16-pair blocks and
+/// widths with a tail of 1 and 15 pairs after them, against `cvtColor(COLOR_YUV2BGR_YUYV)` on the
+/// same bytes.
 #[test]
 fn yuyv_conversion_is_opencvs_pixel_for_pixel() {
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;
@@ -116,7 +117,7 @@ fn yuyv_conversion_is_opencvs_pixel_for_pixel() {
         seed ^= seed << 17;
         (seed >> 24) as u8
     };
-    for (w, h, stride) in [(256u32, 256u32, 0u32), (2, 1, 0), (640, 48, 1288), (1280, 16, 0), (18, 7, 40)] {
+    for (w, h, stride) in [(256u32, 256u32, 0u32), (2, 1, 0), (640, 48, 1288), (1280, 16, 0), (18, 7, 40), (34, 3, 0), (62, 4, 128), (1282, 2, 2600)] {
         let row = if stride == 0 { w * 2 } else { stride } as usize;
         let mut bytes: Vec<u8> = (0..row * h as usize).map(|_| byte()).collect();
         if (w, h) == (256, 256) {

@@ -108,29 +108,16 @@ pub fn decode_mjpeg(bytes: &[u8], width: u32, height: u32, out: &mut impl Raster
     }
 }
 
-/// BT.601 video-range YUV → RGB in 20-bit fixed point: OpenCV's coefficients
-/// (`ITUR_BT_601_*` in imgproc's color_yuv), so the pixels are those of
-/// `cvtColor(.., COLOR_YUV2BGR_YUYV)` (tested against it).
-const SHIFT: u32 = 20;
-const HALF: i32 = 1 << (SHIFT - 1);
-const CY: i32 = 1_220_542;
-const CUB: i32 = 2_116_026;
-const CUG: i32 = -409_993;
-const CVG: i32 = -852_492;
-const CVR: i32 = 1_673_527;
-
-fn clamp_u8(v: i32) -> u8 {
-    (v >> SHIFT).clamp(0, 255) as u8
-}
-
 /// Converts one YUYV frame (`stride` bytes a row; 0: packed) into `out` (8-bit BGR, reused),
 /// reading the driver's buffer in place. A buffer shorter than `stride` × `height`, a stride
 /// below 2 bytes a pixel or odd, an odd width (YUYV pairs pixels) or a zero size is `Corrupt`,
 /// and `out` is released.
 ///
-/// Plain Rust, not SIMD: 3.7 ms for a 1280×960 frame on the shared x86 machine, against 1.0 ms
-/// for OpenCV's `cvtColor` on one thread (`yuyv_frame_time` in the tests, and cv2 4.6), the price
-/// of reading the driver's buffer through bounds-checked slices instead of wrapping it in a `Mat`.
+/// Plain Rust over 16-pair blocks the compiler vectorises (`yuyv.rs`): on the shared x86 machine
+/// (2 cores, loaded) a 1280×960 frame of pseudo-random bytes takes 2.1–2.2 ms (median; the
+/// pair-by-pair loop before it 5.8–10 ms) against 0.65–0.8 ms for OpenCV's `cvtColor` on one
+/// thread (`cargo bench --bench yuyv`): the price of reading the driver's buffer through safe
+/// slices instead of OpenCV's hand-written SIMD.
 pub fn decode_yuyv(bytes: &[u8], width: u32, height: u32, stride: u32, out: &mut impl Raster) -> Result<(), FrameError> {
     let row_bytes = u64::from(width) * 2;
     let stride = if stride == 0 { row_bytes } else { u64::from(stride) };
@@ -149,16 +136,7 @@ pub fn decode_yuyv(bytes: &[u8], width: u32, height: u32, stride: u32, out: &mut
     // need ≤ bytes.len(): stride and row_bytes fit in usize.
     let (stride, row_bytes) = (stride as usize, row_bytes as usize);
     for (src, dst) in bytes.chunks(stride).zip(dst.chunks_exact_mut(width as usize * 3)) {
-        for (p, d) in src[..row_bytes].chunks_exact(4).zip(dst.chunks_exact_mut(6)) {
-            let (u, v) = (i32::from(p[1]) - 128, i32::from(p[3]) - 128);
-            let ruv = HALF + CVR * v;
-            let guv = HALF + CVG * v + CUG * u;
-            let buv = HALF + CUB * u;
-            for (y, px) in [p[0], p[2]].into_iter().zip(d.chunks_exact_mut(3)) {
-                let y = (i32::from(y) - 16).max(0) * CY;
-                px.copy_from_slice(&[clamp_u8(y + buv), clamp_u8(y + guv), clamp_u8(y + ruv)]);
-            }
-        }
+        crate::yuyv::row(&src[..row_bytes], dst);
     }
     Ok(())
 }

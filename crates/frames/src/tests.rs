@@ -44,6 +44,33 @@ fn yuyv_grey_and_colour_levels() {
     assert!(decode_yuyv(&bytes, 2, 2, 4, &mut f).is_ok(), "two rows of a 4-byte stride");
 }
 
+/// The block-wise conversion equals the pair-by-pair one for every width from 1 to 80 pairs
+/// (whole 16-pair blocks, a tail of any length after them, a tail alone), with row padding.
+#[test]
+fn yuyv_blocks_and_tails_agree_with_pairs() {
+    let mut seed = 0x2545_f491_u32;
+    for pairs in 1..=80usize {
+        let (w, h, stride) = (2 * pairs, 3usize, 4 * pairs + 6);
+        let bytes: Vec<u8> = (0..stride * h)
+            .map(|_| {
+                seed ^= seed << 13;
+                seed ^= seed >> 17;
+                seed ^= seed << 5;
+                (seed >> 8) as u8
+            })
+            .collect();
+        let mut f = Frame::default();
+        decode_yuyv(&bytes, w as u32, h as u32, stride as u32, &mut f).expect("converts");
+        let mut expect = vec![0u8; w * h * 3];
+        for (src, dst) in bytes.chunks(stride).zip(expect.chunks_exact_mut(w * 3)) {
+            for (p, d) in src[..w * 2].chunks_exact(4).zip(dst.chunks_exact_mut(6)) {
+                crate::yuyv::pair(p, d);
+            }
+        }
+        assert_eq!(f.data(), &expect[..], "{pairs} pairs");
+    }
+}
+
 #[test]
 fn side_by_side_splits_rows() {
     let frame: Vec<u8> = (0..4 * 2).collect(); // 4x2, one byte a pixel
