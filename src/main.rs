@@ -1,5 +1,7 @@
 //! The `icesight` binary: parse, set up logging, run, report the error and exit status.
 
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+
 use clap::Parser;
 
 fn main() {

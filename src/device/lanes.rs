@@ -126,6 +126,9 @@ impl Lanes {
         drop(s);
         match ours {
             Err(payload) => resume_unwind(payload),
+            // The worker's panic, carried to the caller as `std::thread::scope` would carry it:
+            // a bug in the chain, not an input (inputs are errors there).
+            #[allow(clippy::panic)]
             Ok(_) if theirs_panicked => panic!("the worker lane panicked"),
             Ok(r) => r,
         }

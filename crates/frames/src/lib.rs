@@ -14,6 +14,8 @@
 //! orientation (imgcodecs rotates such JPEGs; cameras here write none) and CMYK JPEGs (an error).
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+// Every input reaches this crate: no unwrap/expect/panic! outside the tests.
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 mod camera;
 mod jpeg;
