@@ -41,25 +41,18 @@ pub struct EdgeSpread {
 
 impl EdgeSpread {
     /// What the edge's position is known to (px) for blur and shading: the shift; where the band
-    /// is not resolved, or the step is no larger than what the shading changes over the blur's
-    /// reach (the distance inside where the slope is measured), the step cannot be told from a
-    /// bend of the shading, and the outline may lie anywhere within the blur or out to where the
-    /// shading, carried on, meets the background (at most the reach).
+    /// is not resolved, or the step is no larger than what the shading changes across the blur
+    /// (2σ), the step cannot be told from a bend of the shading, and the outline may lie anywhere
+    /// within the blur or out to where the shading, carried on, meets the background.
     pub fn systematic_px(&self) -> f64 {
-        let reach = blur_reach(self.blur_px);
-        if self.unresolved || self.step.abs() <= self.slope.abs() * reach {
+        let shading_across_blur = self.slope.abs() * 2.0 * self.blur_px;
+        if self.unresolved || self.step.abs() <= shading_across_blur {
             let to_background = if self.slope.abs() > 1e-9 { self.step.abs() / self.slope.abs() } else { 0.0 };
-            self.blur_px.max(self.shift_px.abs()).max(to_background.min(reach))
+            self.blur_px.max(self.shift_px.abs()).max(to_background.min(2.0 * self.blur_px))
         } else {
             self.shift_px.abs()
         }
     }
-}
-
-/// How far (px) a blur of σ `blur` px spreads an edge: 2σ, plus the pixel's own box and the
-/// sampling's pixel. The inside level and slope are read beyond it.
-fn blur_reach(blur: f64) -> f64 {
-    2.0 * blur + 1.0
 }
 
 /// Per-station samples, reused across calls.
@@ -131,7 +124,8 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
         return None;
     }
     let blur = (m2 / m0).sqrt();
-    let reach = blur_reach(blur);
+    // Beyond the blur's reach (2σ, and the pixel's own box and the sampling's pixel).
+    let reach = 2.0 * blur + 1.0;
     let unresolved = reach + 1.0 > half_width || reach + 2.0 > IN_PX as f64 - 1.0;
     let at = |d: f64| {
         // Level at d px outward of the peak (negative: inward).
@@ -241,17 +235,5 @@ mod tests {
         let (ea, eb) = (edge_at(peak(&px, 30)), edge_at(peak(&px, 60)));
         let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
         assert!(!s.unresolved && s.systematic_px() >= s.blur_px, "{s:?}");
-    }
-
-    #[test]
-    fn a_step_the_shading_makes_within_the_blurs_reach_leaves_the_outline_that_far_out() {
-        // A sharp limb (σ 0.6 px) whose shading, 10 per px, would meet the sky 1.8 px further
-        // out: more than the blur's 2σ, less than its reach (2σ + 1).
-        let px = band(30.0, 60.0, 200.0, 32.0, 10.0, 0.6, 90);
-        let img = Gray { data: &px, width: 64, height: 90 };
-        let (ea, eb) = (edge_at(peak(&px, 30)), edge_at(peak(&px, 60)));
-        let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
-        let ratio = s.step.abs() / s.slope.abs();
-        assert!(!s.unresolved && ratio > 2.0 * s.blur_px && s.systematic_px() >= 0.9 * ratio, "{s:?}");
     }
 }
