@@ -177,6 +177,21 @@ pub struct Matcher {
     right_pts: Vec<(f32, f32)>,
     taken: Vec<bool>,
     right_best: Vec<(f32, u32)>,
+    by_distance: Vec<(f32, u32)>,
+    sorted: Vec<Tentative>,
+}
+
+/// Sorts `out` by distance, ties in their order (as a stable sort), through two kept buffers:
+/// the standard stable sort allocates its own above 4 kB (some 350 matches), and the loop's
+/// steady state must not.
+fn sort_by_distance(out: &mut Vec<Tentative>, by_distance: &mut Vec<(f32, u32)>, sorted: &mut Vec<Tentative>) {
+    by_distance.clear();
+    by_distance.extend(out.iter().enumerate().map(|(i, m)| (m.distance, i as u32)));
+    by_distance.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    sorted.clear();
+    sorted.extend(by_distance.iter().map(|&(_, i)| out[i as usize]));
+    out.clear();
+    out.extend_from_slice(sorted);
 }
 
 impl Matcher {
@@ -210,7 +225,7 @@ impl Matcher {
                 out.push(Tentative { left: m.query_idx as u32 + off_l, right, distance: m.distance, hint });
             }
         }
-        out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
+        sort_by_distance(out, &mut self.by_distance, &mut self.sorted);
         Ok(())
     }
 
@@ -230,7 +245,7 @@ impl Matcher {
             self.band_pass(cfg, band, l, r, out)?;
         }
         // Uniqueness: a right key point keeps only its best left partner.
-        out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
+        sort_by_distance(out, &mut self.by_distance, &mut self.sorted);
         let taken = &mut self.taken;
         taken.clear();
         taken.resize(r.len(), false);
