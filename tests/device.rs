@@ -314,7 +314,10 @@ fn steady_state_allocations_per_measurement() {
             engine.measure_once(&mut noop);
         });
         eprintln!("annotate {annotate}: engine cycle {cycle:?} Rust heap allocations");
-        assert!(engine.last().is_some_and(|m| m.quality == Quality::Ok), "the steady state measures");
+        // A number (ok or degraded: both come out of the fit and the verification, the whole
+        // path); this 320×240 raw pair gives 82.08 mm degraded, σ 1.05 mm, a weak edge's
+        // blur-and-shading term just above the 1 mm of `ok`.
+        assert!(engine.last().is_some_and(|m| m.quality != Quality::Invalid), "the steady state measures");
         assert_eq!(rx.borrow().input[usize::from(map::MEASUREMENT_COUNT.address) + 1], 15, "published every measurement");
         if annotate {
             assert!(cycle.iter().all(|&n| n == cycle[0]), "annotation: a fixed count per cycle, got {cycle:?}");
@@ -333,7 +336,7 @@ fn steady_state_allocations_per_measurement() {
             quality = icesight::measure::measure_rectified(&mut mws, &rect, &l, &r, &[], &cfgm, &mut details).quality;
         });
         eprintln!("measure_rectified alone {measure:?} Rust heap allocations");
-        assert_eq!(quality, Quality::Ok, "measure_rectified measures");
+        assert_ne!(quality, Quality::Invalid, "measure_rectified measures");
         assert!(details.silhouettes.is_some() && !details.texture.is_empty(), "details filled");
         assert!(measure.iter().all(|&n| n == 0), "measure_rectified must not allocate in steady state: {measure:?} per pair");
     }

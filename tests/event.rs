@@ -82,7 +82,11 @@ fn a_short_event_unfolds_over_modbus_as_the_csv_says() {
     let first = |lvl: u64| rows.iter().find(|r| r.ice_level >= lvl).map(|r| r.frame);
     let (warn, alarm) = (first(1).expect("a warning"), first(2).expect("an alarm"));
     assert!(warn < alarm && (16..=19).contains(&alarm), "warning at {warn}, alarm at {alarm}");
-    assert!(rows.iter().filter(|r| r.frame < 13).all(|r| r.alarm_level == 0), "no level on the bare line and early growth");
+    // No warning or alarm on the bare line and early growth. Since the blur-and-shading term of
+    // each silhouette (2026-12-19) the bare and early-growth answers are right (−1.3 to +0.1 mm) but
+    // `degraded` with σ 1.6–4.9 mm, most refused by the gate: the box then says "stale" (fault 3)
+    // rather than a level, which is allowed here; a warning is not.
+    assert!(rows.iter().filter(|r| r.frame < 13).all(|r| r.ice_level == 0 && (r.alarm_level == 0 || (r.alarm_level == 3 && r.fault_code == 3))), "no level on the bare line and early growth");
     // The camera lost for an hour on the plateau (frames 22-27, 1-based): fault (camera) on each,
     // loop_stale once 2 x 600 + 30 s passed without a frame, the alarm neither cleared nor rose.
     let lost: Vec<&Row> = rows.iter().filter(|r| r.dropout).collect();
