@@ -186,6 +186,14 @@ mod tests {
         EdgeFit { line, points: (8..56).step_by(4).map(|x| (x as f64, y)).collect(), rms_px: 0.0, systematic_px: 0.0 }
     }
 
+    /// The spread of the edge found near row `near` of a constructed band, against the edge found
+    /// near row `other`.
+    fn spread_near(px: &[u8], near: usize, other: usize) -> EdgeSpread {
+        let img = Gray { data: px, width: 64, height: 90 };
+        let (e, o) = (edge_at(peak(px, near)), edge_at(peak(px, other)));
+        spread(&img, &e, &o.line, 2, &mut SpreadScratch::default()).unwrap()
+    }
+
     #[test]
     fn a_shaded_blurred_limb_moves_the_edge_by_the_predicted_shift() {
         // A dark conductor against a bright sky, lighter towards its limbs (as a back-lit
@@ -211,9 +219,7 @@ mod tests {
     #[test]
     fn a_sharp_flat_band_has_no_shift() {
         let px = band(30.0, 60.0, 200.0, 40.0, 0.0, 0.5, 90);
-        let img = Gray { data: &px, width: 64, height: 90 };
-        let (ea, eb) = (edge_at(peak(&px, 30)), edge_at(peak(&px, 60)));
-        let s = spread(&img, &eb, &ea.line, 2, &mut SpreadScratch::default()).unwrap();
+        let s = spread_near(&px, 60, 30);
         assert!(s.shift_px.abs() < 0.05 && s.blur_px < 0.9 && !s.unresolved, "{s:?}");
     }
 
@@ -221,9 +227,7 @@ mod tests {
     fn a_thin_blurred_band_is_not_resolved() {
         // 6 px wide, σ 1.5 px: no inside beyond the blur's reach, the peaks mean little.
         let px = band(40.0, 46.0, 200.0, 40.0, 6.0, 1.5, 90);
-        let img = Gray { data: &px, width: 64, height: 90 };
-        let (ea, eb) = (edge_at(peak(&px, 40)), edge_at(peak(&px, 46)));
-        let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
+        let s = spread_near(&px, 40, 46);
         assert!(s.unresolved && s.systematic_px() >= 1.0, "{s:?}");
     }
 
@@ -231,9 +235,7 @@ mod tests {
     fn a_weak_step_on_a_strong_shading_is_not_trusted() {
         // A limb lit almost to the sky's level: a step of 10 on a ramp of 10 per px.
         let px = band(30.0, 60.0, 200.0, 40.0, 10.0, 1.2, 90);
-        let img = Gray { data: &px, width: 64, height: 90 };
-        let (ea, eb) = (edge_at(peak(&px, 30)), edge_at(peak(&px, 60)));
-        let s = spread(&img, &ea, &eb.line, 2, &mut SpreadScratch::default()).unwrap();
+        let s = spread_near(&px, 30, 60);
         assert!(!s.unresolved && s.systematic_px() >= s.blur_px, "{s:?}");
     }
 }

@@ -15,6 +15,8 @@ pub mod matching;
 pub mod method;
 pub mod preprocess;
 pub mod refine;
+#[cfg(test)]
+mod test_images;
 
 pub use geometry::{Geometry, Rectify};
 pub use method::{Method, Pipeline, PipelineConfig};

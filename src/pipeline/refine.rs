@@ -589,28 +589,12 @@ mod tests {
         }
     }
 
-    /// A grey image from a function of (x, y).
-    fn image(w: i32, h: i32, f: impl Fn(i32, i32) -> f64) -> Mat {
-        let mut m = Mat::new_rows_cols_with_default(h, w, opencv::core::CV_8UC1, opencv::core::Scalar::all(0.0)).unwrap();
-        for y in 0..h {
-            for x in 0..w {
-                *m.at_2d_mut::<u8>(y, x).unwrap() = f(x, y).round().clamp(0.0, 255.0) as u8;
-            }
-        }
-        m
-    }
+    use crate::pipeline::test_images::image;
 
     /// A smooth random texture (3×3 box-averaged uniform noise) of mean 128 and the given
     /// amplitude, as a function over a `w`×`h` grid (clamped outside).
     fn noise(w: i32, h: i32, seed: u64, amp: f64) -> impl Fn(i32, i32) -> f64 {
-        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let raw: Vec<f64> = (0..w * h)
-            .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((state >> 33) as f64 / (1u64 << 31) as f64) * 2.0 - 1.0
-            })
-            .collect();
-        let at = move |x: i32, y: i32| raw[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+        let at = crate::pipeline::test_images::uniform_noise(w, h, seed);
         move |x, y| {
             let s: f64 = (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))).map(|(dx, dy)| at(x + dx, y + dy)).sum();
             128.0 + amp * s / 9.0 * 2.0
