@@ -333,3 +333,28 @@ fn the_other_renderers_scenes_give_right_numbers_or_none() {
         }
     }
 }
+
+/// Issue 14, item 4: a member or spacer clamp crossing just in front of the conductor covers both
+/// silhouettes over a stretch of stations; those stations must not pull the lines. Both rigs, a
+/// thin and a thick member, dark and bright, crossing at 75° and 90°. When this test was written
+/// every such case gave |error| ≤ 0.11 mm `ok` (36 cases: 60–90°, 0.5–2 × D, albedo 0.2 and 0.9),
+/// and still passed with the line fit's 3σ rejection switched off: the covered stations find no
+/// edge pair in their search window and drop out before the fit, so no RANSAC over stations is
+/// needed for a crossing member.
+#[test]
+fn a_member_crossing_the_conductor_leaves_the_number_unchanged() {
+    for (vertical, angle_deg, scale, albedo) in [(false, 75.0, 1.0, 0.2), (false, 90.0, 2.0, 0.9), (true, 75.0, 2.0, 0.2), (true, 90.0, 0.5, 0.9)] {
+        let cfg = lab(1, |c| {
+            c.vertical_baseline = vertical;
+            let diameter_m = scale * c.diameter_m;
+            c.shape.occluder = Some(synth::OccluderConfig { depth_m: c.distance_m - c.diameter_m - 0.5 * diameter_m - 0.01, diameter_m, angle_deg, along_m: 0.05 });
+            c.look.occluder_albedo = albedo;
+        });
+        let (m, _, scene, _) = run(&cfg);
+        let truth_mm = scene.truth.diameter_m * 1000.0;
+        let err = m.diameter_mm - truth_mm;
+        eprintln!("vertical {vertical}, {angle_deg}°, {scale} × D, albedo {albedo}: {:.2} ± {:.2} mm {:?} (error {err:+.2})", m.diameter_mm, m.diameter_sigma_mm, m.quality);
+        assert_eq!(m.quality, Quality::Ok, "{m:?}");
+        assert!(err.abs() <= 1.0f64.max(3.0 * m.diameter_sigma_mm), "{err:+.2} mm");
+    }
+}

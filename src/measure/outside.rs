@@ -43,12 +43,16 @@ impl EdgeSpread {
     /// What the edge's position is known to (px) for blur and shading: the shift; where the band
     /// is not resolved, or the step is no larger than what the shading changes across the blur
     /// (2σ), the step cannot be told from a bend of the shading, and the outline may lie anywhere
-    /// within the blur or out to where the shading, carried on, meets the background.
+    /// within the blur or out to where the shading, carried on, meets the background (at most
+    /// 2σ). The shift is not used there: s·σ²/C is the first order in σ·s/C, and diverges as the
+    /// step C vanishes (a limb lit to the background's own level), where the gradient's peak is
+    /// the shading's steepest point at the limb and the outer half of the gradient (`blur_px`)
+    /// already spans the rest out to the outline.
     pub fn systematic_px(&self) -> f64 {
         let shading_across_blur = self.slope.abs() * 2.0 * self.blur_px;
         if self.unresolved || self.step.abs() <= shading_across_blur {
             let to_background = if self.slope.abs() > 1e-9 { self.step.abs() / self.slope.abs() } else { 0.0 };
-            self.blur_px.max(self.shift_px.abs()).max(to_background.min(2.0 * self.blur_px))
+            self.blur_px.max(to_background.min(2.0 * self.blur_px))
         } else {
             self.shift_px.abs()
         }
@@ -229,6 +233,17 @@ mod tests {
         let px = band(40.0, 46.0, 200.0, 40.0, 6.0, 1.5, 90);
         let s = spread_near(&px, 40, 46);
         assert!(s.unresolved && s.systematic_px() >= 1.0, "{s:?}");
+    }
+
+    #[test]
+    fn a_vanishing_step_is_bounded_by_the_blur_not_by_the_diverging_shift() {
+        // Measured on the lit top limb of a 29 mm conductor at 0.8 m (320×240, the `shed-regrow`
+        // icing event's frame 22, left image): the shading rises to within 4 grey levels of the
+        // sky at the limb. The first-order shift s·σ²/C is 2.5 px there (it made σ of D 4.8 mm on
+        // a number 0.24 mm off); the term stays within 2σ.
+        let s = EdgeSpread { blur_px: 0.683, step: -3.69, slope: 19.78, shift_px: 19.78 * 0.683 * 0.683 / -3.69, unresolved: false };
+        assert!(s.shift_px.abs() > 2.0 * s.blur_px);
+        assert!(s.systematic_px() >= s.blur_px && s.systematic_px() <= 2.0 * s.blur_px, "{:.2}", s.systematic_px());
     }
 
     #[test]
