@@ -83,9 +83,10 @@ fn a_short_event_unfolds_over_modbus_as_the_csv_says() {
     let (warn, alarm) = (first(1).expect("a warning"), first(2).expect("an alarm"));
     assert!(warn < alarm && (16..=19).contains(&alarm), "warning at {warn}, alarm at {alarm}");
     // No warning or alarm on the bare line and early growth. Since the blur-and-shading term of
-    // each silhouette (2026-12-19) the bare and early-growth answers are right (−1.3 to +0.1 mm) but
-    // `degraded` with σ 1.6–4.9 mm, most refused by the gate: the box then says "stale" (fault 3)
-    // rather than a level, which is allowed here; a warning is not.
+    // each silhouette (2026-12-19) the bare and early-growth answers are right (−1.3 to −0.5 mm) but
+    // `degraded` with σ 1.5–2.4 mm (f4606d3; 1.6–4.9 mm before it), those above the gate refused:
+    // after two such frames the box says "stale" (fault 3, frames 8–9 here) rather than a level,
+    // which is allowed here; a warning is not.
     assert!(rows.iter().filter(|r| r.frame < 13).all(|r| r.ice_level == 0 && (r.alarm_level == 0 || (r.alarm_level == 3 && r.fault_code == 3))), "no level on the bare line and early growth");
     // The camera lost for an hour on the plateau (frames 22-27, 1-based): fault (camera) on each,
     // loop_stale once 2 x 600 + 30 s passed without a frame, the alarm neither cleared nor rose.
