@@ -37,7 +37,16 @@ pub struct EdgeSpread {
     /// The inside beyond the blur's reach lies past the band's middle: the band is not resolved
     /// and the edge could lie anywhere within the blur.
     pub unresolved: bool,
+    /// The inner half's spread (px): the second moment, about the peak, of the gradient inward
+    /// of it above the shading's own slope. A blurred step is symmetric about its peak (one PSF
+    /// on both sides), so this is `blur_px` where the edge is a step.
+    pub inner_px: f64,
 }
+
+/// How much wider than the outer half the inner half of the gradient may be before the peak is
+/// taken to lie on shading rather than at the outline (a blurred step gives 1; the margin is for
+/// noise in the two moments).
+pub const MAX_INNER_TO_OUTER: f64 = 1.2;
 
 impl EdgeSpread {
     /// What the edge's position is known to (px) for blur and shading: the shift; where the band
@@ -48,13 +57,26 @@ impl EdgeSpread {
     /// step C vanishes (a limb lit to the background's own level), where the gradient's peak is
     /// the shading's steepest point at the limb and the outer half of the gradient (`blur_px`)
     /// already spans the rest out to the outline.
+    ///
+    /// Where the gradient's inner half is wider than its outer half (more than
+    /// [`MAX_INNER_TO_OUTER`]), the peak is not a blurred step's but the shading's steepest point
+    /// before the limb (a cylinder's shading steepens towards its limb; lit or shaded to the
+    /// background's own level, the limb shows no step of its own): the outline lies somewhere
+    /// within the outer half, and the term is at least √3 `blur_px`, the farthest a spread of
+    /// that second moment reaches when it is even over the distance (a gradient as strong at the
+    /// outline as at the peak).
     pub fn systematic_px(&self) -> f64 {
         let shading_across_blur = self.slope.abs() * 2.0 * self.blur_px;
-        if self.unresolved || self.step.abs() <= shading_across_blur {
+        let term = if self.unresolved || self.step.abs() <= shading_across_blur {
             let to_background = if self.slope.abs() > 1e-9 { self.step.abs() / self.slope.abs() } else { 0.0 };
             self.blur_px.max(to_background.min(2.0 * self.blur_px))
         } else {
             self.shift_px.abs()
+        };
+        if self.inner_px > MAX_INNER_TO_OUTER * self.blur_px {
+            term.max(3f64.sqrt() * self.blur_px)
+        } else {
+            term
         }
     }
 }
@@ -128,6 +150,22 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
         return None;
     }
     let blur = (m2 / m0).sqrt();
+    // The inner half, above the shading's slope along the step's sign (`slope` is measured
+    // farther in, below).
+    let inner = |base: f64| {
+        let (mut m0, mut m2) = (0.0, 0.0);
+        for j in 0..peak.saturating_sub(1) {
+            let g = sign * grad(peak - j) - base;
+            if g <= 0.0 {
+                break;
+            }
+            let w = if j == 0 { 0.5 } else { 1.0 };
+            let d = j as f64 * h;
+            m0 += w * g * h;
+            m2 += w * g * h * d * d;
+        }
+        if m0 > 0.0 { (m2 / m0).sqrt() } else { 0.0 }
+    };
     // Beyond the blur's reach (2σ, and the pixel's own box and the sampling's pixel).
     let reach = 2.0 * blur + 1.0;
     let unresolved = reach + 1.0 > half_width || reach + 2.0 > IN_PX as f64 - 1.0;
@@ -147,7 +185,8 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
     let background = (0..=4).map(|k| at(out_from + 0.5 * k as f64)).sum::<f64>() / 5.0;
     let step = at(-near) + slope * near - background;
     let shift = if step.abs() > 1e-9 { slope * blur * blur / step } else { 0.0 };
-    Some(EdgeSpread { blur_px: blur, step, slope, shift_px: shift, unresolved })
+    let inner_px = inner((sign * slope).max(0.0));
+    Some(EdgeSpread { blur_px: blur, step, slope, shift_px: shift, unresolved, inner_px })
 }
 
 #[cfg(test)]
@@ -158,8 +197,13 @@ mod tests {
     /// middle and `ramp` grey levels per px more towards either limb; blurred by a Gaussian of
     /// `sigma` px and integrated over each pixel, 8 bits. Returns the pixels, 64 columns wide.
     fn band(ya: f64, yb: f64, bg: f64, mid: f64, ramp: f64, sigma: f64, height: usize) -> Vec<u8> {
+        band_shaded(ya, yb, bg, |u| mid + ramp * u.abs(), sigma, height)
+    }
+
+    /// As [`band`], with the inside's level `inside(u)` at `u` px from the band's middle.
+    fn band_shaded(ya: f64, yb: f64, bg: f64, inside: impl Fn(f64) -> f64, sigma: f64, height: usize) -> Vec<u8> {
         let fine = 20;
-        let at = |y: f64| if y < ya || y > yb { bg } else { mid + ramp * (y - 0.5 * (ya + yb)).abs() };
+        let at = |y: f64| if y < ya || y > yb { bg } else { inside(y - 0.5 * (ya + yb)) };
         let kernel: Vec<f64> = (-(6 * fine) as i64..=(6 * fine) as i64).map(|k| (-0.5 * (k as f64 / fine as f64 / sigma).powi(2)).exp()).collect();
         let ksum: f64 = kernel.iter().sum();
         let mut column = vec![0u8; height];
@@ -241,9 +285,32 @@ mod tests {
         // icing event's frame 22, left image): the shading rises to within 4 grey levels of the
         // sky at the limb. The first-order shift s·σ²/C is 2.5 px there (it made σ of D 4.8 mm on
         // a number 0.24 mm off); the term stays within 2σ.
-        let s = EdgeSpread { blur_px: 0.683, step: -3.69, slope: 19.78, shift_px: 19.78 * 0.683 * 0.683 / -3.69, unresolved: false };
+        let s = EdgeSpread { blur_px: 0.683, step: -3.69, slope: 19.78, shift_px: 19.78 * 0.683 * 0.683 / -3.69, unresolved: false, inner_px: 0.683 };
         assert!(s.shift_px.abs() > 2.0 * s.blur_px);
         assert!(s.systematic_px() >= s.blur_px && s.systematic_px() <= 2.0 * s.blur_px, "{:.2}", s.systematic_px());
+    }
+
+    #[test]
+    fn a_limb_shaded_to_the_backgrounds_level_widens_the_inner_half_and_the_term() {
+        // A cylinder's shading, 150 grey levels darker in the middle, rising to exactly the
+        // background's level at the limbs and steepening towards them (as cos θ does): no step.
+        // The peak is the shading's steepest point, found inside the outline; the first-order
+        // shift says almost nothing, the gradient's lopsided halves say it all.
+        let (ya, yb, sigma) = (30.0, 60.0, 0.7);
+        let r = 0.5 * (yb - ya);
+        let px = band_shaded(ya, yb, 190.0, |u| 190.0 - 150.0 * (1.0 - (u / r).powi(2)).max(0.0).sqrt(), sigma, 90);
+        let s = spread_near(&px, 30, 60);
+        let err = ya - peak(&px, 30);
+        assert!(err < -0.5, "the peak lies inside the outline: {err:+.2} px");
+        assert!(s.shift_px.abs() < 0.5 * err.abs(), "the case the shift misses: {s:?}");
+        assert!(s.inner_px > MAX_INNER_TO_OUTER * s.blur_px, "{s:?}");
+        assert!(err.abs() <= s.systematic_px(), "{err:+.2} px against {:.2}: {s:?}", s.systematic_px());
+        // With a strong step at the limb (the shading, 60 levels deep, meets 100; the background
+        // is 230), the peak is the step's again and the halves agree.
+        let px = band_shaded(ya, yb, 230.0, |u| 100.0 - 60.0 * (1.0 - (u / r).powi(2)).max(0.0).sqrt(), sigma, 90);
+        let s = spread_near(&px, 30, 60);
+        let err = ya - peak(&px, 30);
+        assert!(err.abs() < 0.3 && s.inner_px <= MAX_INNER_TO_OUTER * s.blur_px, "{err:+.2} px, {s:?}");
     }
 
     #[test]
