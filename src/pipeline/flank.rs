@@ -10,10 +10,35 @@
 use super::matching::Band;
 use super::refine::{ncc, RefineConfig};
 
+/// Buffers of the flank scan along a row, kept by the refiner from one match to the next.
+#[derive(Default)]
+pub(super) struct FlankScratch {
+    /// Sum of each column of the right strip over the patch rows.
+    col: Vec<u32>,
+    /// Sum of squares of each column.
+    col_sq: Vec<u32>,
+    /// Σ left · right of the patch at each right centre of the scan.
+    cross: Vec<u32>,
+}
+
 /// True when the peak `best` at integer disparity `d_peak` of the left patch at `(lx, ly)` is
 /// distinct: with ρ₂ the best correlation at any integer disparity of the band more than
 /// `cfg.flank_px` from the peak, √((1 − best)/(1 − ρ₂)) < `cfg.flank_ratio`.
-pub(super) fn distinct(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (lx, ly): (i64, i64), d_peak: i64, best: f64) -> bool {
+#[allow(clippy::too_many_arguments)]
+pub(super) fn distinct(cfg: &RefineConfig, band: &Band, img: (&[u8], &[u8]), size: (usize, usize), at: (i64, i64), d_peak: i64, best: f64, scratch: &mut FlankScratch) -> bool {
+    let second = if band.vertical { second_any(cfg, band, img, size, at, d_peak) } else { second_along_row(cfg, band, img, size, at, d_peak, scratch) };
+    if !second.is_finite() {
+        // Nothing to compare with inside the image: the band cannot say, the other checks do.
+        return true;
+    }
+    if second >= best {
+        return false;
+    }
+    ((1.0 - best).max(0.0) / (1.0 - second).max(1e-12)).sqrt() < cfg.flank_ratio
+}
+
+/// ρ₂ of [`distinct`] by [`ncc`] at every disparity (−∞ when none is inside the image).
+fn second_any(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (lx, ly): (i64, i64), d_peak: i64) -> f64 {
     let ph = cfg.patch_half_px as i64;
     let along = if band.vertical { h } else { w } as f64;
     let lo = band.min_disp.max(-along).floor() as i64;
@@ -29,14 +54,80 @@ pub(super) fn distinct(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), 
             second = second.max(v);
         }
     }
-    if !second.is_finite() {
-        // Nothing to compare with inside the image: the band cannot say, the other checks do.
-        return true;
+    second
+}
+
+/// [`second_any`] for a horizontal band, the same number bit for bit at a fraction of the cost:
+/// every sum [`ncc`] takes is of integers below 2⁵³, which its `f64` additions hold exactly, so
+/// the sums are taken here in integers instead — the right patch's by running column sums, the
+/// products for all disparities at once, one left pixel at a time over the contiguous right
+/// row (a loop that vectorises) — and the correlation is then formed from them as [`ncc`] does.
+fn second_along_row(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (lx, ly): (i64, i64), d_peak: i64, buf: &mut FlankScratch) -> f64 {
+    let ph = cfg.patch_half_px as i64;
+    let (wi, hi_img) = (w as i64, h as i64);
+    if lx - ph < 0 || ly - ph < 0 || lx + ph >= wi || ly + ph >= hi_img {
+        return f64::NEG_INFINITY;
     }
-    if second >= best {
-        return false;
+    let along = w as f64;
+    let lo = band.min_disp.max(-along).floor() as i64;
+    let hi = band.max_disp.min(along).ceil() as i64;
+    // Right centres x = lx − d with the patch inside the image.
+    let (c0, c1) = ((lx - hi).max(ph), (lx - lo).min(wi - 1 - ph));
+    if c1 < c0 {
+        return f64::NEG_INFINITY;
     }
-    ((1.0 - best).max(0.0) / (1.0 - second).max(1e-12)).sqrt() < cfg.flank_ratio
+    let side = (2 * ph + 1) as usize;
+    let k = (c1 - c0 + 1) as usize;
+    let span = k + side - 1;
+    let x0 = (c0 - ph) as usize;
+    let (top, left_x) = ((ly - ph) as usize, (lx - ph) as usize);
+    let FlankScratch { col, col_sq, cross } = buf;
+    col.clear();
+    col.resize(span, 0);
+    col_sq.clear();
+    col_sq.resize(span, 0);
+    cross.clear();
+    cross.resize(k, 0);
+    let (mut sa, mut saa) = (0u32, 0u32);
+    for r in 0..side {
+        let row = (top + r) * w;
+        let brow = &b[row + x0..row + x0 + span];
+        for ((c, q), &v) in col.iter_mut().zip(col_sq.iter_mut()).zip(brow) {
+            let v = v as u32;
+            *c += v;
+            *q += v * v;
+        }
+        for (dx, &av) in a[row + left_x..row + left_x + side].iter().enumerate() {
+            let av = av as u32;
+            sa += av;
+            saa += av * av;
+            for (s, &bv) in cross.iter_mut().zip(&brow[dx..dx + k]) {
+                *s += av * bv as u32;
+            }
+        }
+    }
+    let n = (side * side) as f64;
+    let (sa, saa) = (sa as f64, saa as f64);
+    let flank = cfg.flank_px.max(1);
+    let (mut sb, mut sbb): (u32, u32) = (col[..side].iter().sum(), col_sq[..side].iter().sum());
+    let mut second = f64::NEG_INFINITY;
+    for (j, &sab) in cross.iter().enumerate() {
+        if j > 0 {
+            sb = sb + col[j + side - 1] - col[j - 1];
+            sbb = sbb + col_sq[j + side - 1] - col_sq[j - 1];
+        }
+        let d = lx - (c0 + j as i64);
+        if (d - d_peak).abs() <= flank {
+            continue;
+        }
+        let (sb, sbb, sab) = (sb as f64, sbb as f64, sab as f64);
+        let cov = sab - sa * sb / n;
+        let den = ((saa - sa * sa / n) * (sbb - sb * sb / n)).sqrt();
+        if den > 1e-6 {
+            second = second.max(cov / den);
+        }
+    }
+    second
 }
 
 #[cfg(test)]
@@ -60,6 +151,39 @@ mod tests {
         let mut inl = Vec::new();
         Refiner::default().refine(cfg, Some(&band), 1.0, Some((&l, &r)), &left, &mut right, &[], &mut inl).unwrap();
         inl
+    }
+
+    /// The row scan gives [`super::second_any`]'s number bit for bit: on noise, on a flat patch
+    /// (no correlation defined), near every border and for bands reaching past the image.
+    #[test]
+    fn row_scan_is_the_per_disparity_correlation_bit_for_bit() {
+        use opencv::prelude::*;
+        let (w, h) = (120, 40);
+        let (nl, nr) = (noise(w, h, 21), noise(w, h, 23));
+        // Left: noise with a flat square; right: the left shifted by 9 px with its own noise.
+        let flat = |x: i32, y: i32| (30..60).contains(&x) && (5..35).contains(&y);
+        let l = image(w, h, |x, y| if flat(x, y) { 90.0 } else { 128.0 + 100.0 * nl(x, y) });
+        let r = image(w, h, |x, y| if flat(x + 9, y) { 90.0 } else { 128.0 + 90.0 * nl(x + 9, y) + 8.0 * nr(x, y) });
+        let (a, b) = (l.data_bytes().unwrap(), r.data_bytes().unwrap());
+        let mut buf = super::FlankScratch::default();
+        let mut compared = 0;
+        for band in [(0.0, 60.0), (-5.5, 200.0), (3.2, 7.9), (-300.0, 300.0), (50.0, 40.0)] {
+            let band = Band { half_px: 2.0, min_disp: band.0, max_disp: band.1, vertical: false };
+            for ph in [2, 7] {
+                for flank_px in [1, 2, 5] {
+                    let cfg = RefineConfig { patch_half_px: ph, flank_px, ..RefineConfig::default() };
+                    for (lx, ly) in [(0, 0), (7, 7), (44, 20), (60, 12), (100, 30), (112, 32), (113, 20), (119, 39), (70, 33)] {
+                        for d_peak in [-3, 0, 9, 40] {
+                            let want = super::second_any(&cfg, &band, (a, b), (w as usize, h as usize), (lx, ly), d_peak);
+                            let got = super::second_along_row(&cfg, &band, (a, b), (w as usize, h as usize), (lx, ly), d_peak, &mut buf);
+                            assert_eq!(got.to_bits(), want.to_bits(), "band {band:?} ph {ph} flank {flank_px} at ({lx}, {ly}) peak {d_peak}: {got} vs {want}");
+                            compared += want.is_finite() as usize;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(compared > 100, "only {compared} finite cases");
     }
 
     #[test]

@@ -186,6 +186,7 @@ pub struct Refiner {
     kept: Vec<(f64, f64, f64)>,
     verdict: Vec<bool>,
     scores: Vec<f64>,
+    flank: super::flank::FlankScratch,
 }
 
 fn robust_flag(r: Robust, fundamental: bool) -> i32 {
@@ -223,7 +224,7 @@ impl Refiner {
                 let correlate = cfg.subpixel || cfg.uniqueness > 0.0 || cfg.windows_agree_px > 0.0 || cfg.flank_ratio > 0.0;
                 if let (true, Some((li, ri))) = (correlate, images) {
                     if li.typ() == opencv::core::CV_8UC1 && ri.typ() == opencv::core::CV_8UC1 {
-                        subpixel(cfg, &b, li, ri, left, right, weak, &mut self.scores)?;
+                        subpixel(cfg, &b, li, ri, left, right, weak, &mut self.scores, &mut self.flank)?;
                         confirmed = cfg.subpixel;
                     }
                 }
@@ -385,9 +386,9 @@ pub(super) fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64)
 /// point (sub-pixel by a parabola through the peak and its neighbours); NaN when the peak is
 /// below `min_ncc` or at the search border, or when the peak fails the uniqueness or the
 /// off-centre window test (when on). With `subpixel` off only those two tests run and the point
-/// stays where the descriptor put it. `scores` is scratch space.
+/// stays where the descriptor put it. `scores` and `flank` are scratch space.
 #[allow(clippy::too_many_arguments)]
-fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool], scores: &mut Vec<f64>) -> Result<(), PipelineError> {
+fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool], scores: &mut Vec<f64>, flank: &mut super::flank::FlankScratch) -> Result<(), PipelineError> {
     let (w, h) = (li.cols() as usize, li.rows() as usize);
     if ri.cols() as usize != w || ri.rows() as usize != h || !li.is_continuous() || !ri.is_continuous() {
         return Ok(());
@@ -433,7 +434,7 @@ fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f
             *rp = (f32::NAN, f32::NAN);
             continue;
         }
-        if cfg.flank_ratio > 0.0 && !super::flank::distinct(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best) {
+        if cfg.flank_ratio > 0.0 && !super::flank::distinct(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best, flank) {
             *rp = (f32::NAN, f32::NAN);
             continue;
         }

@@ -68,7 +68,7 @@ fn subpixel_recovers_a_fractional_shift() {
     for half in [5, 7] {
         let mut r = r0.clone();
         let cfg = RefineConfig { patch_half_px: half, min_peak_curvature: 0.0, ..RefineConfig::default() };
-        subpixel(&cfg, &band, &blur, &right, &l, &mut r, &[], &mut Vec::new()).unwrap();
+        subpixel(&cfg, &band, &blur, &right, &l, &mut r, &[], &mut Vec::new(), &mut Default::default()).unwrap();
         let err: Vec<f32> = l.iter().zip(&r).map(|(a, b)| (a.0 - b.0 - 7.4).abs()).collect();
         let mean = err.iter().sum::<f32>() / err.len() as f32;
         let max = err.iter().cloned().fold(0.0, f32::max);
