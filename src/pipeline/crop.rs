@@ -125,6 +125,17 @@ pub struct Crop {
     pub masked: bool,
 }
 
+/// Which image of the pair [`Cropper::find_as`] crops.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// A left image: locate the bands.
+    Left,
+    /// The left image [`Cropper::located_width`] saw last: its bands.
+    LeftAgain,
+    /// The right image of the last left one.
+    Right,
+}
+
 #[derive(Clone, Copy, Default)]
 struct Moments {
     n: f64,
@@ -152,6 +163,8 @@ pub struct Cropper {
     mask: Mat,
     lines: LineCrop,
     from_lines: bool,
+    /// The last call was [`Cropper::located_width`], and it located in its image's own pixels.
+    width_located: bool,
 }
 
 impl Cropper {
@@ -166,13 +179,30 @@ impl Cropper {
         if grey.channels() != 1 || grey.cols() < 8 || grey.rows() < 8 {
             return Ok(None);
         }
-        Ok(self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, 0.0)?.map(|c| c.width_px))
+        let found = self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, 0.0)?;
+        // `find_as` would locate in these very pixels (it copies only an image that is not).
+        self.width_located = grey.is_continuous();
+        Ok(found.map(|c| c.width_px))
     }
 
     /// As [`Cropper::find`]; with `right`, the right image of the pair whose left image was
     /// the previous call (the `lines` crop then keeps the bands as wide as the left's, see
     /// [`LineCrop::find_right`], or detects in the whole image).
     pub fn find_side(&mut self, cfg: &CropConfig, src: &Mat, scale: f64, right: bool) -> Result<Crop, PipelineError> {
+        self.find_as(cfg, src, scale, if right { Side::Right } else { Side::Left })
+    }
+
+    /// As [`Cropper::find_side`] for a left image, when the previous call was
+    /// [`Cropper::located_width`] on this very image (same pixels): the `lines` crop takes the
+    /// bands located then instead of locating them again (the same crop and mask).
+    pub fn find_left_again(&mut self, cfg: &CropConfig, src: &Mat, scale: f64) -> Result<Crop, PipelineError> {
+        self.find_as(cfg, src, scale, Side::LeftAgain)
+    }
+
+    fn find_as(&mut self, cfg: &CropConfig, src: &Mat, scale: f64, side: Side) -> Result<Crop, PipelineError> {
+        let side = if side == Side::LeftAgain && !std::mem::take(&mut self.width_located) { Side::Left } else { side };
+        self.width_located = false;
+        let right = side == Side::Right;
         let full = Crop { rect: Rect::new(0, 0, src.cols(), src.rows()), found: false, elongation: 1.0, masked: false };
         self.from_lines = false;
         if !cfg.enabled || src.cols() < 8 || src.rows() < 8 {
@@ -188,7 +218,11 @@ impl Cropper {
             &self.grey
         };
         if cfg.lines {
-            let found = if right { self.lines.find_right(grey, cfg.lines_work_width_px, cfg.margin_px * scale)? } else { self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, cfg.margin_px * scale)? };
+            let found = match side {
+                Side::Right => self.lines.find_right(grey, cfg.lines_work_width_px, cfg.margin_px * scale)?,
+                Side::Left => self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, cfg.margin_px * scale)?,
+                Side::LeftAgain => self.lines.find_again(cfg.lines_inset, cfg.margin_px * scale)?,
+            };
             if let Some(c) = found {
                 self.from_lines = cfg.mask_features;
                 let elongation = (c.rect.width.max(c.rect.height) as f64 / c.width_px.max(1.0)).max(1.0);

@@ -27,6 +27,9 @@ pub struct LineCrop {
     poly: Vector<Point>,
     /// Widths across (px) of the bands of the last left image, for [`LineCrop::find_right`].
     left_widths: heapless::Vec<f64, 2>,
+    /// Size of the image whose located bands `hyps` holds (for [`LineCrop::find_again`]);
+    /// `None` when the last location found none.
+    located_size: Option<(i32, i32)>,
 }
 
 /// How much wider one view's band of the same conductor may be than the other's (ratio): the
@@ -70,13 +73,32 @@ impl LineCrop {
     /// moves it by the disparity) — and the caller detects in the whole right image.
     pub fn find_right(&mut self, grey: &Mat, work_width: i32, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
         let left = self.left_widths.clone();
-        self.find_where(grey, work_width, 0.0, margin_px, |b| {
+        let found = self.find_where(grey, work_width, 0.0, margin_px, |b| {
             let w = 2.0 * b.half_width_px;
             left.iter().any(|&l| w <= WIDTH_AGREEMENT * l && l <= WIDTH_AGREEMENT * w)
-        })
+        });
+        // `hyps` now holds the right image's bands, which `find_again` must not crop.
+        self.located_size = None;
+        found
+    }
+
+    /// What [`LineCrop::find`] would give with `inset` and `margin_px` on the image the last
+    /// `find` saw, from the bands it located there (the same answer without locating again).
+    /// `None` as well when the last call was not a `find` that located bands.
+    pub fn find_again(&mut self, inset: f64, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
+        self.left_widths.clear();
+        let Some((w, h)) = self.located_size else { return Ok(None) };
+        let found = self.crop_bands(w, h, inset, margin_px)?;
+        if found.is_some() {
+            for b in self.hyps.iter() {
+                let _ = self.left_widths.push(2.0 * b.half_width_px);
+            }
+        }
+        Ok(found)
     }
 
     fn find_where(&mut self, grey: &Mat, work_width: i32, inset: f64, margin_px: f64, keep_band: impl Fn(&Band) -> bool) -> Result<Option<LineCropResult>, PipelineError> {
+        self.located_size = None;
         self.locator.aim = Some((90f64.to_radians(), AIM_TOLERANCE_DEG.to_radians()));
         if self.locator.locate(grey, work_width, &mut self.hyps).is_err() {
             // ConductorNotFound, or an image the locator cannot read: no band, the caller's fallback.
@@ -84,6 +106,12 @@ impl LineCrop {
         }
         self.hyps.retain(|b| keep_band(b));
         let (w, h) = (grey.cols(), grey.rows());
+        self.located_size = Some((w, h));
+        self.crop_bands(w, h, inset, margin_px)
+    }
+
+    /// The mask and crop rectangle of the located bands `self.hyps` in a `w`×`h` image.
+    fn crop_bands(&mut self, w: i32, h: i32, inset: f64, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
         if self.mask_full.rows() != h || self.mask_full.cols() != w || self.mask_full.typ() != CV_8UC1 {
             self.mask_full = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
         } else {
@@ -171,6 +199,29 @@ mod tests {
             }
         }
         m
+    }
+
+    /// The left crop from the bands the width check located is the crop of locating again:
+    /// the same rectangle and mask, and the same right crop after it.
+    #[test]
+    fn the_left_crop_from_the_width_checks_bands_is_the_located_one() {
+        let (img, other) = (trees(true), trees(false));
+        let cfg = CropConfig { lines: true, margin_px: 4.0, ..CropConfig::default() };
+        for (left, scale) in [(&img, 1.0), (&img, 0.5), (&other, 1.0)] {
+            let (mut fresh, mut reused) = (Cropper::default(), Cropper::default());
+            let want = fresh.find_side(&cfg, left, scale, false).unwrap();
+            let width = reused.located_width(&cfg, left).unwrap();
+            assert_eq!(width.is_some(), want.found, "{want:?}");
+            let same_mask = |a: &Cropper, b: &Cropper| a.mask().data_bytes().unwrap() == b.mask().data_bytes().unwrap();
+            let got = reused.find_left_again(&cfg, left, scale).unwrap();
+            assert_eq!(got, want);
+            assert!(want.masked && same_mask(&reused, &fresh));
+            let (wr, gr) = (fresh.find_side(&cfg, &img, scale, true).unwrap(), reused.find_side(&cfg, &img, scale, true).unwrap());
+            assert_eq!(gr, wr);
+            assert!(!wr.masked || same_mask(&reused, &fresh));
+            // Without a width check just before, it locates (a right crop came between).
+            assert_eq!(reused.find_left_again(&cfg, left, scale).unwrap(), want);
+        }
     }
 
     #[test]

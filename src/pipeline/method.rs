@@ -378,12 +378,15 @@ impl Pipeline {
         let mut pre_cfg = cfg.preprocess.clone();
         let mut s = cfg.preprocess.effective_scale();
         let min_w = cfg.crop.lines_min_width_px;
+        // The left image preprocessed at the working scale and just located by the crop (its
+        // channel order), when the width check leaves the scale as it was.
+        let mut left_ready: Option<Channels> = None;
         if cfg.crop.enabled && cfg.crop.lines && min_w > 0.0 && s < 1.0 {
             // A conductor narrower than the correlation patch at this scale has too few key
             // points and patches that lie mostly on the background: work this pair at the
             // scale that makes it `min_w` wide (at most full size).
             let t = Instant::now();
-            self.pre.apply(&pre_cfg, left, &mut self.work[0])?;
+            let ch = self.pre.apply(&pre_cfg, left, &mut self.work[0])?;
             out.timings.preprocess_ms += ms_since(t);
             let t = Instant::now();
             let width = self.cropper.located_width(&cfg.crop, &self.work[0])?;
@@ -391,19 +394,33 @@ impl Pipeline {
             if let Some(w) = width.filter(|&w| w > 0.0 && w < min_w) {
                 s = (s * min_w / w).min(1.0);
                 pre_cfg.scale = s;
+            } else {
+                left_ready = Some(ch);
             }
         }
         self.scale = s;
         let inputs: [&Mat; 2] = [left, right];
         for (side, &input) in inputs.iter().enumerate() {
-            let t = Instant::now();
-            let ch = self.pre.apply(&pre_cfg, input, &mut self.work[side])?;
-            out.timings.preprocess_ms += ms_since(t);
+            let ready = if side == 0 { left_ready.take() } else { None };
+            let ch = match ready {
+                // The same conversion of the same image at the same scale: the same pixels.
+                Some(ch) => ch,
+                None => {
+                    let t = Instant::now();
+                    let ch = self.pre.apply(&pre_cfg, input, &mut self.work[side])?;
+                    out.timings.preprocess_ms += ms_since(t);
+                    ch
+                }
+            };
             let enhance = cfg.enhance.any();
             let masked;
             let (crop, img): (Rect, &Mat) = if cfg.crop_first || !enhance {
                 let t = Instant::now();
-                let c = self.cropper.find_side(&cfg.crop, &self.work[side], s, side == 1)?;
+                let c = match (side, ready) {
+                    // The bands the width check located in this very image.
+                    (0, Some(_)) => self.cropper.find_left_again(&cfg.crop, &self.work[0], s)?,
+                    _ => self.cropper.find_side(&cfg.crop, &self.work[side], s, side == 1)?,
+                };
                 masked = c.masked;
                 let crop = c.rect;
                 out.timings.crop_ms += ms_since(t);
