@@ -79,13 +79,19 @@ impl Hough {
             }
         }
         self.peaks.clear();
-        let a = &self.accum;
+        let a: &[i32] = &self.accum;
         for n in 0..numangle {
-            for r in 0..numrho {
-                let base = (n + 1) * stride + r + 1;
-                let v = a[base];
-                if v > threshold && v > a[base - 1] && v >= a[base + 1] && v > a[base - stride] && v >= a[base + stride] {
-                    self.peaks.push((v, base));
+            let start = (n + 1) * stride + 1;
+            // Most cells are at or below the threshold: runs of 16 with none above are skipped
+            // in one vectorised test; the rest are judged cell by cell, in the same order.
+            for (c, chunk) in a[start..start + numrho].chunks(16).enumerate() {
+                if chunk.iter().fold(false, |any, &v| any | (v > threshold)) {
+                    for (i, &v) in chunk.iter().enumerate() {
+                        let base = start + 16 * c + i;
+                        if v > threshold && v > a[base - 1] && v >= a[base + 1] && v > a[base - stride] && v >= a[base + stride] {
+                            self.peaks.push((v, base));
+                        }
+                    }
                 }
             }
         }
