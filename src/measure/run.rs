@@ -87,12 +87,14 @@ pub fn edge_floor_px(e: &super::edges::EdgeFit) -> f64 {
 /// Grey copy of `src` in `dst`, stretched to the full 0–255 range through `tmp` so that the
 /// fixed step thresholds mean the same in low light as in daylight.
 fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
-    if src.channels() == 1 {
-        src.copy_to(tmp)?;
+    // A grey image is stretched straight from the caller's pixels (no copy first).
+    let grey: &Mat = if src.channels() == 1 {
+        src
     } else {
         opencv::imgproc::cvt_color(src, tmp, opencv::imgproc::COLOR_BGR2GRAY, 0)?;
-    }
-    opencv::core::normalize(tmp, dst, 0.0, 255.0, opencv::core::NORM_MINMAX, -1, &opencv::core::no_array())?;
+        tmp
+    };
+    opencv::core::normalize(grey, dst, 0.0, 255.0, opencv::core::NORM_MINMAX, -1, &opencv::core::no_array())?;
     Ok(())
 }
 
