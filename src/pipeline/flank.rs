@@ -97,11 +97,38 @@ fn second_along_row(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w,
             *c += v;
             *q += v * v;
         }
-        for (dx, &av) in a[row + left_x..row + left_x + side].iter().enumerate() {
+        for &av in &a[row + left_x..row + left_x + side] {
             let av = av as u32;
             sa += av;
             saa += av * av;
-            for (s, &bv) in cross.iter_mut().zip(&brow[dx..dx + k]) {
+        }
+    }
+    // The products in blocks of BLOCK right centres, each block's sums kept in registers over
+    // the whole patch (one store per block instead of one per left pixel), then the rest.
+    const BLOCK: usize = 16;
+    let blocks = k / BLOCK;
+    for (bi, out) in cross.chunks_exact_mut(BLOCK).enumerate() {
+        let mut acc = [0u32; BLOCK];
+        for r in 0..side {
+            let row = (top + r) * w;
+            let from = row + x0 + bi * BLOCK;
+            let brow = &b[from..from + BLOCK + side - 1];
+            for (dx, &av) in a[row + left_x..row + left_x + side].iter().enumerate() {
+                let av = av as u32;
+                for (s, &bv) in acc.iter_mut().zip(&brow[dx..dx + BLOCK]) {
+                    *s += av * bv as u32;
+                }
+            }
+        }
+        out.copy_from_slice(&acc);
+    }
+    let done = blocks * BLOCK;
+    for r in 0..side {
+        let row = (top + r) * w;
+        let brow = &b[row + x0 + done..row + x0 + span];
+        for (dx, &av) in a[row + left_x..row + left_x + side].iter().enumerate() {
+            let av = av as u32;
+            for (s, &bv) in cross[done..].iter_mut().zip(&brow[dx..]) {
                 *s += av * bv as u32;
             }
         }
