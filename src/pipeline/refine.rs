@@ -357,18 +357,22 @@ impl Refiner {
 
 /// Zero-mean normalised cross-correlation of two `(2h+1)²` patches centred at integer pixels;
 /// `None` when a patch leaves the image or is flat.
+///
+/// The five sums are of integers, taken in integers (at most 65² · 255² < 2³², the largest
+/// patch `patch_half_px` allows) and then converted: the same `f64` values as summing in `f64`,
+/// which holds every integer below 2⁵³ exactly.
 pub(super) fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by): (i64, i64), h: i64) -> Option<f64> {
     let inside = |x: i64, y: i64| x - h >= 0 && y - h >= 0 && x + h < w as i64 && y + h < hgt as i64;
     if !inside(ax, ay) || !inside(bx, by) {
         return None;
     }
-    let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let side = (2 * h + 1) as usize;
+    let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0u32, 0u32, 0u32, 0u32, 0u32);
     for dy in -h..=h {
-        let ra = ((ay + dy) as usize) * w;
-        let rb = ((by + dy) as usize) * w;
-        for dx in -h..=h {
-            let va = a[ra + (ax + dx) as usize] as f64;
-            let vb = b[rb + (bx + dx) as usize] as f64;
+        let ra = ((ay + dy) as usize) * w + (ax - h) as usize;
+        let rb = ((by + dy) as usize) * w + (bx - h) as usize;
+        for (&va, &vb) in a[ra..ra + side].iter().zip(&b[rb..rb + side]) {
+            let (va, vb) = (va as u32, vb as u32);
             sa += va;
             sb += vb;
             saa += va * va;
@@ -376,6 +380,7 @@ pub(super) fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64)
             sab += va * vb;
         }
     }
+    let (sa, sb, saa, sbb, sab) = (sa as f64, sb as f64, saa as f64, sbb as f64, sab as f64);
     let n = ((2 * h + 1) * (2 * h + 1)) as f64;
     let cov = sab - sa * sb / n;
     let den = ((saa - sa * sa / n) * (sbb - sb * sb / n)).sqrt();

@@ -177,3 +177,48 @@ fn fundamental_needs_eight_points() {
     Refiner::default().refine(&RefineConfig::default(), None, 1.0, None, &l[..5], &mut r[..5].to_vec(), &[], &mut inl).unwrap();
     assert_eq!(inl, vec![false; 5]);
 }
+
+/// `ncc` (integer sums) gives the correlation of sums taken in `f64`, bit for bit, at every
+/// patch size the settings allow, on noise, on flat patches and at the borders.
+#[test]
+fn ncc_in_integer_sums_is_the_f64_correlation_bit_for_bit() {
+    fn reference(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by): (i64, i64), h: i64) -> Option<f64> {
+        let inside = |x: i64, y: i64| x - h >= 0 && y - h >= 0 && x + h < w as i64 && y + h < hgt as i64;
+        if !inside(ax, ay) || !inside(bx, by) {
+            return None;
+        }
+        let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for dy in -h..=h {
+            for dx in -h..=h {
+                let va = a[((ay + dy) as usize) * w + (ax + dx) as usize] as f64;
+                let vb = b[((by + dy) as usize) * w + (bx + dx) as usize] as f64;
+                sa += va;
+                sb += vb;
+                saa += va * va;
+                sbb += vb * vb;
+                sab += va * vb;
+            }
+        }
+        let n = ((2 * h + 1) * (2 * h + 1)) as f64;
+        let cov = sab - sa * sb / n;
+        let den = ((saa - sa * sa / n) * (sbb - sb * sb / n)).sqrt();
+        (den > 1e-6).then(|| cov / den)
+    }
+    let (w, h) = (150, 90);
+    let (na, nb) = (crate::pipeline::test_images::uniform_noise(w, h, 5), crate::pipeline::test_images::uniform_noise(w, h, 6));
+    // Saturated noise (the largest sums) with a flat block in each image.
+    let l = image(w, h, |x, y| if (60..100).contains(&x) && (20..70).contains(&y) { 255.0 } else { 127.5 + 127.5 * na(x, y) });
+    let r = image(w, h, |x, y| if (50..95).contains(&x) && (25..80).contains(&y) { 0.0 } else { 127.5 + 127.5 * nb(x, y) });
+    let (a, b) = (l.data_bytes().unwrap(), r.data_bytes().unwrap());
+    let mut finite = 0;
+    for ph in [1, 2, 7, 20, 32] {
+        for (ax, ay) in [(ph, ph), (40, 40), (80, 45), (75, 50), (149 - ph, 89 - ph), (3, 60), (148, 1)] {
+            for (bx, by) in [(ph, ph), (30, 44), (70, 50), (72, 52), (149 - ph, 89 - ph), (140, 2)] {
+                let (want, got) = (reference(a, b, w as usize, h as usize, (ax, ay), (bx, by), ph), ncc(a, b, w as usize, h as usize, (ax, ay), (bx, by), ph));
+                assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "patch {ph} at ({ax}, {ay}) / ({bx}, {by}): {got:?} vs {want:?}");
+                finite += want.is_some() as usize;
+            }
+        }
+    }
+    assert!(finite > 60, "only {finite} defined correlations");
+}
