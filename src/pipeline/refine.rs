@@ -186,6 +186,7 @@ pub struct Refiner {
     kept: Vec<(f64, f64, f64)>,
     verdict: Vec<bool>,
     scores: Vec<f64>,
+    flank: super::flank::FlankScratch,
 }
 
 fn robust_flag(r: Robust, fundamental: bool) -> i32 {
@@ -223,7 +224,7 @@ impl Refiner {
                 let correlate = cfg.subpixel || cfg.uniqueness > 0.0 || cfg.windows_agree_px > 0.0 || cfg.flank_ratio > 0.0;
                 if let (true, Some((li, ri))) = (correlate, images) {
                     if li.typ() == opencv::core::CV_8UC1 && ri.typ() == opencv::core::CV_8UC1 {
-                        subpixel(cfg, &b, li, ri, left, right, weak, &mut self.scores)?;
+                        subpixel(cfg, &b, li, ri, left, right, weak, &mut self.scores, &mut self.flank)?;
                         confirmed = cfg.subpixel;
                     }
                 }
@@ -356,18 +357,22 @@ impl Refiner {
 
 /// Zero-mean normalised cross-correlation of two `(2h+1)²` patches centred at integer pixels;
 /// `None` when a patch leaves the image or is flat.
+///
+/// The five sums are of integers, taken in integers (at most 65² · 255² < 2³², the largest
+/// patch `patch_half_px` allows) and then converted: the same `f64` values as summing in `f64`,
+/// which holds every integer below 2⁵³ exactly.
 pub(super) fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64), (bx, by): (i64, i64), h: i64) -> Option<f64> {
     let inside = |x: i64, y: i64| x - h >= 0 && y - h >= 0 && x + h < w as i64 && y + h < hgt as i64;
     if !inside(ax, ay) || !inside(bx, by) {
         return None;
     }
-    let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let side = (2 * h + 1) as usize;
+    let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0u32, 0u32, 0u32, 0u32, 0u32);
     for dy in -h..=h {
-        let ra = ((ay + dy) as usize) * w;
-        let rb = ((by + dy) as usize) * w;
-        for dx in -h..=h {
-            let va = a[ra + (ax + dx) as usize] as f64;
-            let vb = b[rb + (bx + dx) as usize] as f64;
+        let ra = ((ay + dy) as usize) * w + (ax - h) as usize;
+        let rb = ((by + dy) as usize) * w + (bx - h) as usize;
+        for (&va, &vb) in a[ra..ra + side].iter().zip(&b[rb..rb + side]) {
+            let (va, vb) = (va as u32, vb as u32);
             sa += va;
             sb += vb;
             saa += va * va;
@@ -375,6 +380,7 @@ pub(super) fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64)
             sab += va * vb;
         }
     }
+    let (sa, sb, saa, sbb, sab) = (sa as f64, sb as f64, saa as f64, sbb as f64, sab as f64);
     let n = ((2 * h + 1) * (2 * h + 1)) as f64;
     let cov = sab - sa * sb / n;
     let den = ((saa - sa * sa / n) * (sbb - sb * sb / n)).sqrt();
@@ -385,9 +391,9 @@ pub(super) fn ncc(a: &[u8], b: &[u8], w: usize, hgt: usize, (ax, ay): (i64, i64)
 /// point (sub-pixel by a parabola through the peak and its neighbours); NaN when the peak is
 /// below `min_ncc` or at the search border, or when the peak fails the uniqueness or the
 /// off-centre window test (when on). With `subpixel` off only those two tests run and the point
-/// stays where the descriptor put it. `scores` is scratch space.
+/// stays where the descriptor put it. `scores` and `flank` are scratch space.
 #[allow(clippy::too_many_arguments)]
-fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool], scores: &mut Vec<f64>) -> Result<(), PipelineError> {
+fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f32)], right: &mut [(f32, f32)], weak: &[bool], scores: &mut Vec<f64>, flank: &mut super::flank::FlankScratch) -> Result<(), PipelineError> {
     let (w, h) = (li.cols() as usize, li.rows() as usize);
     if ri.cols() as usize != w || ri.rows() as usize != h || !li.is_continuous() || !ri.is_continuous() {
         return Ok(());
@@ -433,7 +439,7 @@ fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f
             *rp = (f32::NAN, f32::NAN);
             continue;
         }
-        if cfg.flank_ratio > 0.0 && !super::flank::distinct(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best) {
+        if cfg.flank_ratio > 0.0 && !super::flank::distinct(cfg, band, (a, b), (w, h), (lx, ly), d_peak, best, flank) {
             *rp = (f32::NAN, f32::NAN);
             continue;
         }
