@@ -134,28 +134,13 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
     // The peak within half a pixel of the points (they are the stations' own peaks).
     let peak = (AT - PER_PX / 2..=AT + PER_PX / 2).max_by(|&a, &b| grad(a).abs().total_cmp(&grad(b).abs()))?;
     let sign = grad(peak).signum();
-    // The outer half: from the peak out, while the gradient keeps the step's sign.
-    let (mut m0, mut m2) = (0.0, 0.0);
-    for j in 0..N - 1 - peak {
-        let g = sign * grad(peak + j);
-        if g <= 0.0 {
-            break;
-        }
-        let w = if j == 0 { 0.5 } else { 1.0 };
-        let d = j as f64 * h;
-        m0 += w * g * h;
-        m2 += w * g * h * d * d;
-    }
-    if m0 <= 0.0 {
-        return None;
-    }
-    let blur = (m2 / m0).sqrt();
-    // The inner half, above the shading's slope along the step's sign (`slope` is measured
-    // farther in, below).
-    let inner = |base: f64| {
+    // The second moment about the peak of one half of the gradient, above `base`: outward
+    // (from the peak out) or inward, while it keeps the step's sign.
+    let half = |outward: bool, base: f64| {
         let (mut m0, mut m2) = (0.0, 0.0);
-        for j in 0..peak.saturating_sub(1) {
-            let g = sign * grad(peak - j) - base;
+        let len = if outward { N - 1 - peak } else { peak.saturating_sub(1) };
+        for j in 0..len {
+            let g = sign * grad(if outward { peak + j } else { peak - j }) - base;
             if g <= 0.0 {
                 break;
             }
@@ -164,8 +149,10 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
             m0 += w * g * h;
             m2 += w * g * h * d * d;
         }
-        if m0 > 0.0 { (m2 / m0).sqrt() } else { 0.0 }
+        (m0 > 0.0).then(|| (m2 / m0).sqrt())
     };
+    // The outer half: outside an opaque outline there is only background.
+    let blur = half(true, 0.0)?;
     // Beyond the blur's reach (2σ, and the pixel's own box and the sampling's pixel).
     let reach = 2.0 * blur + 1.0;
     let unresolved = reach + 1.0 > half_width || reach + 2.0 > IN_PX as f64 - 1.0;
@@ -185,7 +172,8 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
     let background = (0..=4).map(|k| at(out_from + 0.5 * k as f64)).sum::<f64>() / 5.0;
     let step = at(-near) + slope * near - background;
     let shift = if step.abs() > 1e-9 { slope * blur * blur / step } else { 0.0 };
-    let inner_px = inner((sign * slope).max(0.0));
+    // The inner half, above the shading's slope along the step's sign.
+    let inner_px = half(false, (sign * slope).max(0.0)).unwrap_or(0.0);
     Some(EdgeSpread { blur_px: blur, step, slope, shift_px: shift, unresolved, inner_px })
 }
 
