@@ -176,8 +176,10 @@ fn measure_aim_turned_away_from_the_conductor_finds_none_and_a_bad_aim_exits_2()
 /// Issue 14's real-photograph target: Middlebury 2014 `Pipes` (quarter size), the long horizontal
 /// pipe in the window x 160–520, y 320–420 of im0.png, D = 126.9 mm at 4.22 m (a cylinder fitted
 /// to the structured-light disparities); measured through `measure --roi` with the scene's own
-/// calibration (`calib/middlebury-pipes`). Not met yet (2026-12-17: 12.2 mm `degraded`): the band
-/// locator pairs the top silhouette with a shading line, and the texture range is 9 px short.
+/// calibration (`calib/middlebury-pipes`). Not met yet (2026-12-17: 12.2 mm `degraded`, the texture
+/// range 9 px short; 2026-12-19: `invalid`, `edges_not_found`): the band locator pairs the top
+/// silhouette with the shading line on the pipe's lower half (a 24 px band, rows 38–62 of the
+/// window), and the lower silhouette, broken by the vertical posts in front, is not the band chosen.
 #[test]
 #[ignore = "issue 14 target not met yet: see the comment"]
 fn middlebury_pipes_pipe_measures_within_2_percent_through_roi() {
