@@ -202,29 +202,16 @@ impl PipelineConfig {
             "mutual" => &mut self.matching.cross_check,
             "subpixel" => &mut self.refine.subpixel,
             "lines" => &mut self.crop.lines,
-            "flank" => {
-                self.refine.flank_ratio = match (on, self.refine.flank_ratio > 0.0) {
-                    (false, _) => 0.0,
-                    (true, true) => self.refine.flank_ratio,
-                    (true, false) => ICESIGHT_FLANK_RATIO,
-                };
-                return Ok(());
-            }
-            "min_width" => {
-                self.crop.lines_min_width_px = match (on, self.crop.lines_min_width_px > 0.0) {
-                    (false, _) => 0.0,
-                    (true, true) => self.crop.lines_min_width_px,
-                    (true, false) => ICESIGHT_MIN_WIDTH_PX,
-                };
-                return Ok(());
-            }
-            "uniqueness" | "consensus" | "windows" => {
+            "uniqueness" | "consensus" | "windows" | "flank" | "min_width" => {
                 let (field, default) = match name {
                     "uniqueness" => (&mut self.refine.uniqueness, GENERAL_UNIQUENESS),
+                    "flank" => (&mut self.refine.flank_ratio, ICESIGHT_FLANK_RATIO),
+                    "min_width" => (&mut self.crop.lines_min_width_px, ICESIGHT_MIN_WIDTH_PX),
                     "windows" => (&mut self.refine.windows_agree_px, GENERAL_WINDOWS_AGREE_PX),
                     _ => (&mut self.refine.consistency_px, RefineConfig::default().consistency_px),
                 };
-                // A switched-on stage with no value takes the general preset's.
+                // A switched-on stage with no value takes its preset's (general, or icesight's for
+                // flank and min_width).
                 *field = match (on, *field > 0.0) {
                     (false, _) => 0.0,
                     (true, true) => *field,
