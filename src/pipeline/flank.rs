@@ -8,7 +8,7 @@
 //! (‖a − b‖² = 2n(1 − ρ)), so it means the same at every contrast and texture scale.
 
 use super::matching::Band;
-use super::refine::{ncc, RefineConfig};
+use super::refine::{band_disparities, distinct_from, ncc, RefineConfig};
 
 /// Buffers of the flank scan along a row, kept by the refiner from one match to the next.
 #[derive(Default)]
@@ -27,22 +27,14 @@ pub(super) struct FlankScratch {
 #[allow(clippy::too_many_arguments)]
 pub(super) fn distinct(cfg: &RefineConfig, band: &Band, img: (&[u8], &[u8]), size: (usize, usize), at: (i64, i64), d_peak: i64, best: f64, scratch: &mut FlankScratch) -> bool {
     let second = if band.vertical { second_any(cfg, band, img, size, at, d_peak) } else { second_along_row(cfg, band, img, size, at, d_peak, scratch) };
-    if !second.is_finite() {
-        // Nothing to compare with inside the image: the band cannot say, the other checks do.
-        return true;
-    }
-    if second >= best {
-        return false;
-    }
-    ((1.0 - best).max(0.0) / (1.0 - second).max(1e-12)).sqrt() < cfg.flank_ratio
+    // Nothing to compare with inside the image (−∞): the band cannot say, the other checks do.
+    distinct_from(best, second, cfg.flank_ratio)
 }
 
 /// ρ₂ of [`distinct`] by [`ncc`] at every disparity (−∞ when none is inside the image).
 fn second_any(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (lx, ly): (i64, i64), d_peak: i64) -> f64 {
     let ph = cfg.patch_half_px as i64;
-    let along = if band.vertical { h } else { w } as f64;
-    let lo = band.min_disp.max(-along).floor() as i64;
-    let hi = band.max_disp.min(along).ceil() as i64;
+    let (lo, hi) = band_disparities(band, w, h);
     let flank = cfg.flank_px.max(1);
     let mut second = f64::NEG_INFINITY;
     for d in lo..=hi {
@@ -68,9 +60,7 @@ fn second_along_row(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w,
     if lx - ph < 0 || ly - ph < 0 || lx + ph >= wi || ly + ph >= hi_img {
         return f64::NEG_INFINITY;
     }
-    let along = w as f64;
-    let lo = band.min_disp.max(-along).floor() as i64;
-    let hi = band.max_disp.min(along).ceil() as i64;
+    let (lo, hi) = band_disparities(band, w, h);
     // Right centres x = lx − d with the patch inside the image.
     let (c0, c1) = ((lx - hi).max(ph), (lx - lo).min(wi - 1 - ph));
     if c1 < c0 {

@@ -462,9 +462,7 @@ fn subpixel(cfg: &RefineConfig, band: &Band, li: &Mat, ri: &Mat, left: &[(f32, f
 /// with the best other local maximum farther than `search_px` from it.
 fn unique(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (lx, ly): (i64, i64), d_peak: i64, best: f64) -> bool {
     let ph = cfg.patch_half_px as i64;
-    let along = if band.vertical { h } else { w } as f64;
-    let lo = band.min_disp.max(-along).floor() as i64;
-    let hi = band.max_disp.min(along).ceil() as i64;
+    let (lo, hi) = band_disparities(band, w, h);
     let at = |d: i64| {
         let c = if band.vertical { (lx, ly - d) } else { (lx - d, ly) };
         ncc(a, b, w, h, (lx, ly), c, ph).unwrap_or(f64::NEG_INFINITY)
@@ -478,21 +476,32 @@ fn unique(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usiz
         }
         (prev, cur) = (cur, next);
     }
+    distinct_from(best, second, cfg.uniqueness)
+}
+
+/// The integer disparities of `band` that can lie inside a `w`×`h` image.
+pub(super) fn band_disparities(band: &Band, w: usize, h: usize) -> (i64, i64) {
+    let along = if band.vertical { h } else { w } as f64;
+    (band.min_disp.max(-along).floor() as i64, band.max_disp.min(along).ceil() as i64)
+}
+
+/// Lowe's ratio on patch distances (‖a − b‖² = 2n(1 − ρ)): the peak `best` is distinct from
+/// the runner-up `second` when √((1 − best)/(1 − second)) < `ratio`; with no runner-up (−∞)
+/// nothing says otherwise.
+pub(super) fn distinct_from(best: f64, second: f64, ratio: f64) -> bool {
     if !second.is_finite() {
         return true;
     }
     if second >= best {
         return false;
     }
-    ((1.0 - best).max(0.0) / (1.0 - second).max(1e-12)).sqrt() < cfg.uniqueness
+    ((1.0 - best).max(0.0) / (1.0 - second).max(1e-12)).sqrt() < ratio
 }
 
 /// The best integer disparity over the band of the left patch centred at `(x, y)`, with its
 /// NCC; `None` when the patch leaves the image or is flat everywhere.
 fn best_over_band(cfg: &RefineConfig, band: &Band, (a, b): (&[u8], &[u8]), (w, h): (usize, usize), (x, y): (i64, i64)) -> Option<(i64, f64)> {
-    let along = if band.vertical { h } else { w } as f64;
-    let lo = band.min_disp.max(-along).floor() as i64;
-    let hi = band.max_disp.min(along).ceil() as i64;
+    let (lo, hi) = band_disparities(band, w, h);
     let mut best: Option<(i64, f64)> = None;
     for d in lo..=hi {
         let c = if band.vertical { (x, y - d) } else { (x - d, y) };
