@@ -200,8 +200,8 @@ impl Cropper {
     }
 
     fn find_as(&mut self, cfg: &CropConfig, src: &Mat, scale: f64, side: Side) -> Result<Crop, PipelineError> {
-        let side = if side == Side::LeftAgain && !std::mem::take(&mut self.width_located) { Side::Left } else { side };
-        self.width_located = false;
+        let located = std::mem::take(&mut self.width_located);
+        let side = if side == Side::LeftAgain && !located { Side::Left } else { side };
         let right = side == Side::Right;
         let full = Crop { rect: Rect::new(0, 0, src.cols(), src.rows()), found: false, elongation: 1.0, masked: false };
         self.from_lines = false;
