@@ -86,12 +86,16 @@ fn no_conductor_and_uniform_images_are_invalid_not_numbers() {
     assert_eq!(m.reason, Reason::CalibrationMismatch);
 }
 
-/// Scenes from a renderer that is not ours: numbers flagged ok are within 1.5 mm, and the
-/// scenes we cannot measure say so instead of giving a number.
+/// Scenes from a renderer that is not ours: numbers flagged ok are within 1.5 mm, degraded ones
+/// within 3σ, and the scenes we cannot measure say so instead of giving a number. Three of the
+/// four give a number (`ok` or `degraded`); `field-4-raw-snow` is `ok` (0.85 mm low, σ 0.86) or
+/// `degraded` (σ 2.6) as one of its right image's silhouettes falls just under or just over
+/// the lopsided-gradient margin (inner / outer half 1.2; see `measure::outside`), which small
+/// changes of the edges move it across.
 #[test]
 fn shared_scenes_from_another_renderer_measure_or_say_why_not() {
     let Some(data) = crate::common::shared_data("shared_scenes_from_another_renderer_measure_or_say_why_not") else { return };
-    let mut ok = 0;
+    let mut numbers = 0;
     for name in ["lab-1", "lab-2-raw-dim", "field-3", "field-4-raw-snow"] {
         let dir = data.join("scenes").join(name);
         let truth = synth::Truth::load(&dir).expect("truth");
@@ -103,14 +107,14 @@ fn shared_scenes_from_another_renderer_measure_or_say_why_not() {
         let m = measure_rectified(&mut Workspace::default(), &rect, &l, &r, &[], &MeasureConfig::default(), &mut Details::default());
         let err = m.diameter_mm - truth.diameter_m * 1000.0;
         eprintln!("{name}: D {:.3} ± {:.3} mm (error {err:+.3}), {:?} {:?}", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.reason);
-        if m.quality == Quality::Ok {
-            assert!(err.abs() < 1.5, "{name}: ok with an error of {err:+.3} mm");
-            ok += 1;
-        } else {
-            assert_ne!(m.reason, Reason::None, "{name}: not ok but no reason");
+        match m.quality {
+            Quality::Ok => assert!(err.abs() < 1.5, "{name}: ok with an error of {err:+.3} mm"),
+            Quality::Degraded => assert!(err.abs() <= 3.0 * m.diameter_sigma_mm, "{name}: degraded with an error of {err:+.3} mm, σ {:.3}", m.diameter_sigma_mm),
+            Quality::Invalid => assert_ne!(m.reason, Reason::None, "{name}: invalid but no reason"),
         }
+        numbers += usize::from(m.quality != Quality::Invalid);
     }
-    assert!(ok >= 3, "only {ok} of 4 shared scenes measured");
+    assert!(numbers >= 3, "only {numbers} of 4 shared scenes measured");
 }
 
 /// Issue 6: the workspace and details are reused from one measurement to the next; a reused pair

@@ -92,10 +92,13 @@ fn one(seed: u64) -> icesight::eval::random::SceneRecord {
 /// A bare stranded conductor in fog: a band between two strands fits a consistent "cylinder" in
 /// both images (strands are lines on the surface), 7.4 mm of a 26.3 mm conductor. Beyond one of
 /// its edges most textured windows still match at the conductor's range (more conductor), so it
-/// is no outline: no number (before the majority rule: ok, −19 mm, σ 0.34).
+/// is no outline: no number (before the majority rule: ok, −19 mm, σ 0.34). Since the outer-step
+/// search reaches 31 px (it reached 13) the band's edges move out to the conductor's own
+/// silhouettes and the answer is the whole conductor's: −0.66 mm `degraded`, σ 1.55 when written.
+/// Either is acceptable; a number for the band between the strands is not.
 #[test]
 fn a_band_between_strands_is_not_the_conductor() {
     let r = one(21);
-    assert_ne!(r.verdict, Verdict::WrongOk);
-    assert_eq!(r.answer.quality, Quality::Invalid);
+    assert!(matches!(r.verdict, Verdict::Right | Verdict::Invalid), "{:?}", r.verdict);
+    assert!(r.answer.quality == Quality::Invalid || r.error_mm.abs() < 3.0, "{:+.2} mm", r.error_mm);
 }

@@ -142,10 +142,12 @@ pub const OUTER_SEARCH_PX: f64 = 1.0;
 
 /// Samples across the edge [`outer_step`] reads per station, 1 px apart, the first
 /// `OUTER_INSIDE` px inside the strongest line: steps are found from 1 px inside it to
-/// `OUTER_SAMPLES − OUTER_INSIDE − 3` px outside.
-const OUTER_SAMPLES: usize = 20;
+/// `OUTER_SAMPLES − OUTER_INSIDE − 3` px outside. As many as a station's mask holds (see
+/// [`OUTER_DISTANCES`]): where a shading boundary is taken for a silhouette, the true one lies
+/// as far outside it as the unlit part is wide, which no fixed fraction of the band bounds.
+const OUTER_SAMPLES: usize = 38;
 /// Distances of the candidate outer lines from the strongest (0.5 px apart, from 0): up to 1 px
-/// short of the farthest step found (at most 63: one bit each in a station's mask).
+/// short of the farthest step found (at most 63: one bit each in a station's mask; 63 here).
 const OUTER_DISTANCES: usize = 2 * (OUTER_SAMPLES - OUTER_INSIDE - 4) + 1;
 /// Tilts of the candidate lines, 0.5 px apart: their distance from the strongest line changes by
 /// up to ±3 px between the middle and either end of the stations. The strongest line, fitted to
@@ -155,7 +157,7 @@ const OUTER_TILTS: usize = 13;
 /// See [`OUTER_SAMPLES`].
 const OUTER_INSIDE: usize = 3;
 /// Most steps [`outer_step`] keeps per station.
-const MAX_STEPS: usize = 10;
+const MAX_STEPS: usize = 20;
 
 /// One station's steps for [`outer_step`]: its position along the axis (px) and the subpixel
 /// distances outward of the strongest line of its significant gradient maxima.
@@ -171,9 +173,12 @@ pub(super) type StationSteps = (f64, heapless::Vec<f64, MAX_STEPS>);
 /// step of `p.min_contrast` (half of it), of either sign: a lit rim or a shaded limb may be
 /// brighter or darker than the background, and the sign may change along the line. A background
 /// texture has steps outside the silhouette too, but not on one line at more stations than a
-/// silhouette (see the body). The search reaches `(OUTER_DISTANCES − 1) / 2` = 13 px out:
+/// silhouette (see the body). The search reaches `(OUTER_DISTANCES − 1) / 2` = 31 px out:
 /// a shading boundary may lie well inside the conductor (in generated fog, 9 px inside the lit limb
-/// of a 19 px wide conductor, with the located line on it), and only the outside is searched.
+/// of a 19 px wide conductor, with the located line on it; on a 44 px conductor of grey ice
+/// before a sky of the same grey, 16 px inside the shaded limb), and only the outside is searched.
+/// The reach was 13 px until the second case (randomized seed 386) measured 57.1 mm `ok` on
+/// 82.3 mm.
 fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams, steps: &mut Vec<StationSteps>) -> Option<Line> {
     let (nx, ny) = band.axis.normal();
     let (tx, ty) = band.axis.direction();
@@ -207,7 +212,7 @@ fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams
             if g[j] >= g_min && g[j] >= g[j - 1] && g[j] >= g[j + 1] {
                 let den = g[j - 1] - 2.0 * g[j] + g[j + 1];
                 let off = if den.abs() > 1e-12 { 0.5 * (g[j - 1] - g[j + 1]) / den } else { 0.0 };
-                // Full only with more than MAX_STEPS maxima across 16 px: the innermost are kept.
+                // Full only with more than MAX_STEPS maxima across the samples: the innermost are kept.
                 let _ = found.push(j as f64 - OUTER_INSIDE as f64 + off.clamp(-0.5, 0.5));
             }
         }
@@ -459,4 +464,31 @@ pub fn fit_line(pts: &mut Vec<(f64, f64)>) -> Option<(Line, f64)> {
     let n = pts.len().max(1) as f64;
     let rms = (pts.iter().map(|p| l.distance(p.0, p.1).powi(2)).sum::<f64>() / n).sqrt();
     Some((l, rms))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    /// A conductor from row 100 to row 144 on a background of 130: lit (150) down to a shading
+    /// boundary at row 128, dark (80) below it. The located band runs from the top silhouette to
+    /// the shading boundary, which is the stronger step, 16 px inside the bottom silhouette.
+    #[test]
+    fn a_shading_boundary_16_px_inside_the_limb_is_moved_out_to_the_silhouette() {
+        let (w, h) = (240usize, 240usize);
+        let level = |y: f64| if !(100.0..144.0).contains(&y) { 130.0 } else if y < 128.0 { 150.0 } else { 80.0 };
+        // Each pixel integrates its row's span (a one-pixel box blur of the sharp profile).
+        let column: Vec<u8> = (0..h).map(|r| ((0..10).map(|k| level(r as f64 - 0.5 + (k as f64 + 0.5) / 10.0)).sum::<f64>() / 10.0).round() as u8).collect();
+        let data: Vec<u8> = (0..h).flat_map(|r| std::iter::repeat(column[r]).take(w)).collect();
+        let img = Gray { data: &data, width: w, height: h };
+        let line = |rho: f64| Line { theta: FRAC_PI_2, rho };
+        // Row r's centre is at r; the outline between rows 143 and 144 lies at 143.5.
+        let band = Band::from_edges(line(99.5), line(127.5));
+        let mut out = Silhouette::default();
+        find_edges(&img, &band, &EdgeParams::default(), &mut EdgeScratch::default(), &mut out).expect("edges");
+        let (a, b) = (out.a.line.rho.min(out.b.line.rho), out.a.line.rho.max(out.b.line.rho));
+        assert!((a - 99.5).abs() < 0.5, "top silhouette at {a:.2}");
+        assert!((b - 143.5).abs() < 0.5, "bottom silhouette at {b:.2}, the shading boundary at 127.5");
+    }
 }
