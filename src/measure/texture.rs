@@ -66,7 +66,7 @@ impl Window {
 pub struct TextureScratch {
     grid: Vec<(i64, i64, f64)>,
     lw: Window,
-    scores: Vec<f64>,
+    scores: SearchBuf,
     coarse: Vec<(f64, f64)>,
     ds: Vec<f64>,
     keep: Vec<(f64, f64)>,
@@ -95,38 +95,80 @@ fn window(img: &Gray, x: i64, y: i64, h: i32, out: &mut Window) -> bool {
     true
 }
 
-/// Zero-mean normalised cross-correlation of the template with the right window at (x, y);
-/// −1 outside the image or where either window is flat.
-fn zncc(t: &Window, img: &Gray, x: i64, y: i64) -> f64 {
-    let h = t.h;
-    if !inside(img, x, y, h) || t.var_n == 0 {
-        return -1.0;
-    }
-    let side = 2 * h as usize + 1;
-    let (mut lr, mut sr, mut rr) = (0i32, 0i32, 0i32);
-    for (row, tv) in t.vals.chunks_exact(side).enumerate() {
-        let start = (y - h as i64 + row as i64) as usize * img.width + (x - h as i64) as usize;
-        for (&l, &r) in tv.iter().zip(&img.data[start..start + side]) {
-            let r = r as i32;
-            lr += l * r;
-            sr += r;
-            rr += r * r;
-        }
-    }
-    let n = t.n();
-    let var_r = n * rr as i64 - (sr as i64).pow(2);
-    if var_r == 0 {
-        return -1.0;
-    }
-    (n * lr as i64 - t.sum * sr as i64) as f64 / ((t.var_n as f64) * (var_r as f64)).sqrt()
+/// Buffers of [`search`]: the scores along the epipolar line, and the sums (Σr, Σr²) across it
+/// of every position a candidate window covers.
+#[derive(Default)]
+struct SearchBuf {
+    scores: Vec<f64>,
+    sum: Vec<i32>,
+    sq: Vec<i32>,
 }
 
 /// Best disparity in [lo, hi] for the left window at (x, y): (subpixel disparity, peak score).
-fn search(left: &Window, right: &Gray, (x, y): (i64, i64), lo: i64, hi: i64, vertical: bool, scores: &mut Vec<f64>) -> Option<(f64, f64)> {
+///
+/// The score of each candidate is the zero-mean normalised cross-correlation of the template
+/// with the right window there (−1 outside the image or where either window is flat). The right
+/// windows of neighbouring candidates overlap in all but one column (row, when `vertical`):
+/// their Σr and Σr² come from per-column sums made once, and only Σl·r is summed per window.
+/// All three are exact integers, so the scores are those of summing each window on its own.
+fn search(left: &Window, right: &Gray, (x, y): (i64, i64), lo: i64, hi: i64, vertical: bool, buf: &mut SearchBuf) -> Option<(f64, f64)> {
+    let SearchBuf { scores, sum, sq } = buf;
     scores.clear();
+    let h = left.h as i64;
+    let side = 2 * h as usize + 1;
+    let (w, ht) = (right.width as i64, right.height as i64);
+    // Positions along the line (columns, or rows when vertical) from `first`, with the window's
+    // extent across it; the sums are made only where the window's cross extent is inside.
+    let first = if vertical { y - hi - h } else { x - hi - h };
+    let count = (hi - lo + 2 * h + 1).max(0) as usize;
+    let (across, along_len) = if vertical { (x, ht) } else { (y, w) };
+    let across_len = if vertical { w } else { ht };
+    sum.clear();
+    sq.clear();
+    sum.resize(count, 0);
+    sq.resize(count, 0);
+    if across - h >= 0 && across + h < across_len {
+        let lo_pos = first.max(0);
+        let hi_pos = (first + count as i64 - 1).min(along_len - 1);
+        if lo_pos <= hi_pos {
+            let (a, b) = ((lo_pos - first) as usize, (hi_pos - first) as usize);
+            for k in -h..=h {
+                if vertical {
+                    let col = (x + k) as usize;
+                    for (i, (s, q)) in sum[a..=b].iter_mut().zip(sq[a..=b].iter_mut()).enumerate() {
+                        let r = right.data[(lo_pos as usize + i) * right.width + col] as i32;
+                        *s += r;
+                        *q += r * r;
+                    }
+                } else {
+                    let row = (y + k) as usize * right.width;
+                    let px = &right.data[row + lo_pos as usize..=row + hi_pos as usize];
+                    for ((s, q), &r) in sum[a..=b].iter_mut().zip(sq[a..=b].iter_mut()).zip(px) {
+                        let r = r as i32;
+                        *s += r;
+                        *q += r * r;
+                    }
+                }
+            }
+        }
+    }
+    let n = left.n();
     for d in lo..=hi {
         let (xr, yr) = if vertical { (x, y - d) } else { (x - d, y) };
-        scores.push(zncc(left, right, xr, yr));
+        if !inside(right, xr, yr, left.h) || left.var_n == 0 {
+            scores.push(-1.0);
+            continue;
+        }
+        // The candidate's window starts `hi - d` positions after `first`.
+        let at = (hi - d) as usize;
+        let (sr, rr) = sum[at..at + side].iter().zip(&sq[at..at + side]).fold((0i32, 0i32), |a, (&s, &q)| (a.0 + s, a.1 + q));
+        let mut lr = 0i32;
+        for (row, tv) in left.vals.chunks_exact(side).enumerate() {
+            let start = (yr - h + row as i64) as usize * right.width + (xr - h) as usize;
+            lr += tv.iter().zip(&right.data[start..start + side]).map(|(&l, &r)| l * r as i32).sum::<i32>();
+        }
+        let var_r = n * rr as i64 - (sr as i64).pow(2);
+        scores.push(if var_r == 0 { -1.0 } else { (n * lr as i64 - left.sum * sr as i64) as f64 / ((left.var_n as f64) * (var_r as f64)).sqrt() });
     }
     let (i, &best) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
     if i == 0 || i + 1 == scores.len() {
