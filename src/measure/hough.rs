@@ -40,8 +40,13 @@ impl Hough {
         let numangle = angle_count(theta_step);
         let numrho = 2 * (w + h) + 1;
         let stride = numrho + 2;
+        // Three accumulator rows in turn (angles n − 1, n, n + 1, zero beyond either end): the
+        // local-maximum test of a row needs only its two neighbours, so the rows are judged as
+        // the votes come in instead of being kept for all angles (megabytes written and read
+        // back once).
         self.accum.clear();
-        self.accum.resize((numangle + 2) * stride, 0);
+        self.accum.resize(3 * stride, 0);
+        self.peaks.clear();
         // OpenCV sums the angle in single precision and takes sin and cos in double.
         let mut ang = 0.0f32;
         let off = (w + h) as i32 + 1;
@@ -55,41 +60,54 @@ impl Hough {
         let (r0, rest) = self.split.split_at_mut(stride);
         let (r1, rest) = rest.split_at_mut(stride);
         let (r2, r3) = rest.split_at_mut(stride);
-        for n in 0..numangle {
-            let (s, c) = ((ang as f64).sin() as f32, (ang as f64).cos() as f32);
-            ang += step;
-            // The cells first, in a loop of their own (it vectorises), then the votes.
-            for ((v, &x), &y) in self.cells.iter_mut().zip(&self.xs).zip(&self.ys) {
-                *v = (round_ties_even(x * c + y * s) + off) as u32;
+        for n in 0..=numangle {
+            // Row n (all zero past the last angle) into slot n % 3.
+            let slot = n % 3;
+            if n < numangle {
+                let (s, c) = ((ang as f64).sin() as f32, (ang as f64).cos() as f32);
+                ang += step;
+                // The cells first, in a loop of their own (it vectorises), then the votes.
+                for ((v, &x), &y) in self.cells.iter_mut().zip(&self.xs).zip(&self.ys) {
+                    *v = (round_ties_even(x * c + y * s) + off) as u32;
+                }
+                let quads = self.cells.chunks_exact(4);
+                for &v in quads.remainder() {
+                    r0[v as usize] += 1;
+                }
+                for q in quads {
+                    r0[q[0] as usize] += 1;
+                    r1[q[1] as usize] += 1;
+                    r2[q[2] as usize] += 1;
+                    r3[q[3] as usize] += 1;
+                }
+                let row = &mut self.accum[slot * stride..(slot + 1) * stride];
+                for ((((v, a), b), c), d) in row.iter_mut().zip(r0.iter_mut()).zip(r1.iter_mut()).zip(r2.iter_mut()).zip(r3.iter_mut()) {
+                    *v = *a + *b + *c + *d;
+                    (*a, *b, *c, *d) = (0, 0, 0, 0);
+                }
+            } else {
+                self.accum[slot * stride..(slot + 1) * stride].fill(0);
             }
-            let quads = self.cells.chunks_exact(4);
-            for &v in quads.remainder() {
-                r0[v as usize] += 1;
+            if n == 0 {
+                continue;
             }
-            for q in quads {
-                r0[q[0] as usize] += 1;
-                r1[q[1] as usize] += 1;
-                r2[q[2] as usize] += 1;
-                r3[q[3] as usize] += 1;
-            }
-            let row = &mut self.accum[(n + 1) * stride..(n + 2) * stride];
-            for ((((v, a), b), c), d) in row.iter_mut().zip(r0.iter_mut()).zip(r1.iter_mut()).zip(r2.iter_mut()).zip(r3.iter_mut()) {
-                *v = *a + *b + *c + *d;
-                (*a, *b, *c, *d) = (0, 0, 0, 0);
-            }
-        }
-        self.peaks.clear();
-        let a: &[i32] = &self.accum;
-        for n in 0..numangle {
-            let start = (n + 1) * stride + 1;
+            // Judge row m = n − 1 against rows m − 1 (zero for m = 0) and n.
+            let m = n - 1;
+            let (mid, next) = (m % 3, n % 3);
+            let a: &[i32] = &self.accum;
+            let zero_prev = m == 0;
+            let prev = (m + 2) % 3;
             // Most cells are at or below the threshold: runs of 16 with none above are skipped
             // in one vectorised test; the rest are judged cell by cell, in the same order.
-            for (c, chunk) in a[start..start + numrho].chunks(16).enumerate() {
+            for (c, chunk) in a[mid * stride + 1..mid * stride + 1 + numrho].chunks(16).enumerate() {
                 if chunk.iter().fold(false, |any, &v| any | (v > threshold)) {
                     for (i, &v) in chunk.iter().enumerate() {
-                        let base = start + 16 * c + i;
-                        if v > threshold && v > a[base - 1] && v >= a[base + 1] && v > a[base - stride] && v >= a[base + stride] {
-                            self.peaks.push((v, base));
+                        let r = 1 + 16 * c + i;
+                        let up = if zero_prev { 0 } else { a[prev * stride + r] };
+                        if v > threshold && v > a[mid * stride + r - 1] && v >= a[mid * stride + r + 1] && v > up && v >= a[next * stride + r] {
+                            // The cell's index in a layout of all angles (a zero row before the
+                            // first): angle, then distance, as OpenCV orders ties.
+                            self.peaks.push((v, (m + 1) * stride + r));
                         }
                     }
                 }
