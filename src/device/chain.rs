@@ -107,11 +107,7 @@ impl Chain {
         let (rl, rr) = (&self.rect[0], &self.rect[1]);
         let (ws, details, result) = (&mut self.measure, &mut self.details, &mut self.result);
         let mut trace_ms = 0.0;
-        let geom = Geometry::Calibrated(rect);
-        let rectifies = self.rectifies;
-        // Beside the trace: an epipolar pipeline's stages up to detection (Some(true): its
-        // detections and finish follow), or a raw-pair method's whole run (Some(false)).
-        let prepared = lanes.join(
+        let pipeline_ran = lanes.join(
             || {
                 let t = Instant::now();
                 trace_rectified(ws, rect, rl, rr, cfg, details);
@@ -119,23 +115,10 @@ impl Chain {
             },
             || {
                 let p = self.pipeline.as_mut()?;
-                let ran = if rectifies { p.prepare(rl, rr, result) } else { p.run_into(left, right, &Geometry::Raw, result) };
-                ran.map_err(|e| tracing::warn!("pipeline: {e}")).ok().map(|()| rectifies)
+                let ran = if self.rectifies { p.run_rectified_into(rl, rr, &Geometry::Calibrated(rect), result) } else { p.run_into(left, right, &Geometry::Raw, result) };
+                ran.map_err(|e| tracing::warn!("pipeline: {e}")).ok()
             },
         );
-        // The two images' key points side by side, then matching and refinement.
-        let pipeline_ran = match (prepared, self.pipeline.as_mut()) {
-            (Some(true), Some(p)) => {
-                let t = Instant::now();
-                let [l, r] = p.detect_jobs();
-                let mut left_found = Ok(());
-                let right_found = lanes.join(|| left_found = l.run(), || r.run());
-                result.timings.features_ms += crate::pipeline::ms_since(t);
-                left_found.and(right_found).and_then(|()| p.finish(&geom, result)).map_err(|e| tracing::warn!("pipeline: {e}")).ok()
-            }
-            (Some(false), _) => Some(()),
-            _ => None,
-        };
         if let (Some(()), Some(p)) = (pipeline_ran, self.pipeline.as_ref()) {
             if self.rectifies {
                 p.kept_rectified(&mut self.kept);

@@ -242,8 +242,7 @@ pub struct Pipeline {
     pre: Preprocessor,
     enh: Enhancer,
     cropper: Cropper,
-    /// One detector per image, so that the two can run side by side ([`Pipeline::detect_jobs`]).
-    feats: [Features; 2],
+    feats: Features,
     matcher: Matcher,
     refiner: Refiner,
     rect: [Mat; 2],
@@ -251,12 +250,6 @@ pub struct Pipeline {
     enhanced: [Mat; 2],
     cropped: [Mat; 2],
     grey: [Mat; 2],
-    /// Each image's detection mask (the crop stage's, copied: the right crop overwrites it).
-    masks: [Mat; 2],
-    /// What [`Pipeline::prepare`] left for each image's detection; `None` before it has run.
-    prepared: [Option<Prepared>; 2],
-    /// When the pair's stages began (for `Timings::total_ms`).
-    started: Option<Instant>,
     sets: [FeatureSet; 2],
     tentative: Vec<Tentative>,
     pl: Vec<(f32, f32)>,
@@ -284,7 +277,7 @@ impl Pipeline {
             pre: Preprocessor::default(),
             enh: Enhancer::default(),
             cropper: Cropper::default(),
-            feats: Default::default(),
+            feats: Features::default(),
             matcher: Matcher::default(),
             refiner: Refiner::default(),
             rect: Default::default(),
@@ -292,9 +285,6 @@ impl Pipeline {
             enhanced: Default::default(),
             cropped: Default::default(),
             grey: Default::default(),
-            masks: Default::default(),
-            prepared: [None, None],
-            started: None,
             sets: Default::default(),
             tentative: Vec::new(),
             pl: Vec::new(),
@@ -371,29 +361,6 @@ impl Pipeline {
 
     /// Every stage after rectification, on the pair the stages work on.
     fn run_on(&mut self, left: &Mat, right: &Mat, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
-        self.prepare_on(left, right, out)?;
-        let t = Instant::now();
-        for job in self.detect_jobs() {
-            job.run()?;
-        }
-        out.timings.features_ms += ms_since(t);
-        self.finish_inner(geom, out)
-    }
-
-    /// As [`Pipeline::run_rectified_into`] up to detection (preprocess, crop, enhance): the rest
-    /// is [`Pipeline::detect_jobs`] then [`Pipeline::finish`], so that a caller with two threads
-    /// can run the two detections side by side. Clears `out` first.
-    pub fn prepare(&mut self, left: &Mat, right: &Mat, out: &mut MatchResult) -> Result<(), PipelineError> {
-        self.started = Some(Instant::now());
-        out.clear();
-        out.method = self.method;
-        check_pair(left, right)?;
-        self.prepare_on(left, right, out)
-    }
-
-    /// Preprocess, crop and enhance both images, leaving each detection's input in `prepared`.
-    fn prepare_on(&mut self, left: &Mat, right: &Mat, out: &mut MatchResult) -> Result<(), PipelineError> {
-        self.prepared = [None, None];
         let cfg = &self.cfg;
         let mut pre_cfg = cfg.preprocess.clone();
         let mut s = cfg.preprocess.effective_scale();
@@ -475,57 +442,17 @@ impl Pipeline {
                 out.crop_right = r;
             }
             let t = Instant::now();
-            let src = if img.channels() == 1 {
-                // Which buffer `img` is.
-                if std::ptr::eq(img, &self.enhanced[side]) { Source::Enhanced } else { Source::Cropped }
+            let grey_img: &Mat = if img.channels() == 1 {
+                img
             } else {
                 let code = if ch == Channels::Rgb { imgproc::COLOR_RGB2GRAY } else { imgproc::COLOR_BGR2GRAY };
                 imgproc::cvt_color(img, &mut self.grey[side], code, 0)?;
-                Source::Grey
+                &self.grey[side]
             };
-            if masked {
-                self.cropper.mask().copy_to(&mut self.masks[side])?;
-            }
-            self.prepared[side] = Some(Prepared { src, masked, offset: (crop.x, crop.y) });
+            let mask = masked.then(|| self.cropper.mask());
+            self.feats.detect(&cfg.features, grey_img, mask, (crop.x, crop.y), &mut self.sets[side])?;
             out.timings.features_ms += ms_since(t);
         }
-        Ok(())
-    }
-
-    /// The two detections [`Pipeline::prepare`] set up, left then right: each runs on its own
-    /// detector and buffers, so the two may run on two threads (the same key points either way).
-    /// Empty jobs (no key points) when the preparation did not finish.
-    pub fn detect_jobs<'a>(&'a mut self) -> [DetectJob<'a>; 2] {
-        let cfg = &self.cfg.features;
-        let [f0, f1] = &mut self.feats;
-        let [s0, s1] = &mut self.sets;
-        let (enhanced, cropped, grey, masks) = (&self.enhanced, &self.cropped, &self.grey, &self.masks);
-        let job = |side: usize, feats: &'a mut Features, set: &'a mut FeatureSet| -> DetectJob<'a> {
-            let p = self.prepared[side];
-            let img = p.map(|p| match p.src {
-                Source::Enhanced => &enhanced[side],
-                Source::Cropped => &cropped[side],
-                Source::Grey => &grey[side],
-            });
-            DetectJob { cfg, feats, img, mask: p.filter(|p| p.masked).map(|_| &masks[side]), offset: p.map_or((0, 0), |p| p.offset), set }
-        };
-        [job(0, f0, s0), job(1, f1, s1)]
-    }
-
-    /// The stages after detection (matching, refinement, the answer in input pixels), once
-    /// both [`Pipeline::detect_jobs`] have run; sets `out`'s total time from the start of
-    /// [`Pipeline::prepare`].
-    pub fn finish(&mut self, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
-        let res = self.finish_inner(geom, out);
-        if let Some(t0) = self.started.take() {
-            out.timings.total_ms = ms_since(t0);
-        }
-        res
-    }
-
-    fn finish_inner(&mut self, geom: &Geometry, out: &mut MatchResult) -> Result<(), PipelineError> {
-        let cfg = &self.cfg;
-        let s = self.scale;
 
         let band = geom.is_rectified().then(|| {
             let (lo, hi) = geom.disparity_window(cfg.refine.min_depth_m, cfg.refine.max_depth_m);
@@ -572,50 +499,6 @@ impl Pipeline {
             out.matches.push(Match { left: l, right: r, left_index: m.left, right_index: m.right, distance: m.distance, inlier: self.inliers.get(k).copied().unwrap_or(false) });
         }
         Ok(())
-    }
-}
-
-/// Which of the pipeline's buffers holds an image's detection input.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Source {
-    /// The enhanced crop.
-    Enhanced,
-    /// The crop as preprocessed.
-    Cropped,
-    /// The grey copy of a colour crop.
-    Grey,
-}
-
-/// One image's detection as [`Pipeline::prepare`] left it.
-#[derive(Clone, Copy)]
-struct Prepared {
-    src: Source,
-    /// The crop stage gave a detection mask (kept in `Pipeline::masks`).
-    masked: bool,
-    /// The crop's origin in the working image (px).
-    offset: (i32, i32),
-}
-
-/// One image's key-point detection, borrowed from a [`Pipeline`] ([`Pipeline::detect_jobs`]).
-pub struct DetectJob<'a> {
-    cfg: &'a FeatureConfig,
-    feats: &'a mut Features,
-    img: Option<&'a Mat>,
-    mask: Option<&'a Mat>,
-    offset: (i32, i32),
-    set: &'a mut FeatureSet,
-}
-
-impl DetectJob<'_> {
-    /// Detects and describes the key points (none when the preparation did not reach this image).
-    pub fn run(self) -> Result<(), PipelineError> {
-        match self.img {
-            Some(img) => self.feats.detect(self.cfg, img, self.mask, self.offset, self.set),
-            None => {
-                self.set.clear();
-                Ok(())
-            }
-        }
     }
 }
 

@@ -19,7 +19,7 @@ pub mod refine;
 mod test_images;
 
 pub use geometry::{Geometry, Rectify};
-pub use method::{DetectJob, Method, Pipeline, PipelineConfig};
+pub use method::{Method, Pipeline, PipelineConfig};
 
 use serde::Serialize;
 
