@@ -75,3 +75,34 @@ fn a_narrow_conductor_is_worked_at_a_larger_scale() {
     assert!(with.conductor_tp >= 30, "{} true conductor matches with the stage", with.conductor_tp);
     assert!(with.conductor_tp as f64 >= 1.5 * without.conductor_tp as f64, "{} true conductor matches with the stage, {} without", with.conductor_tp, without.conductor_tp);
 }
+
+/// The `limb` stage (`crop.lines_patch_clear_px`, the `icesight` preset's patch half-size 7): a
+/// lab conductor of 120 mm at 0.8 m with a wall 1.5 m away and the second camera below (the
+/// epipolar lines across the conductor). A correlation patch that takes in a silhouette is held
+/// at the limb's disparity, and the limb is farther than the surface a key point a few px inside
+/// it sees, so those matches land 2–3 px off. Measured at the commit that added the test: with
+/// the stage 721 of 722 kept matches true, without 659 of 683 (precision 0.965): the first
+/// assert fails without the stage.
+#[test]
+fn matches_off_the_limb_stay_true_on_a_vertical_baseline() {
+    let mut cfg = SceneConfig::preset(Preset::Lab, 1);
+    (cfg.vertical_baseline, cfg.distance_m, cfg.diameter_m) = (true, 0.8, 0.12);
+    (cfg.background, cfg.wall_z_m) = (synth::Background::Wall, 1.5);
+    let scene = synth::render(&cfg).expect("renders");
+    let (w, h) = (scene.left.cols() as u32, scene.left.rows() as u32);
+    let rect = Rectifier::new(&scene.calib, w, h).expect("rectifies");
+    let pair = Pair { name: "limb".into(), left: scene.left, right: scene.right, calib: Some(scene.calib), truth: Box::new(scene.truth) };
+    let run = |on: bool| {
+        let mut c = PipelineConfig::preset(Method::Icesight);
+        c.set_stage("limb", on).expect("a stage");
+        let mut p = Pipeline::new(c).expect("a pipeline");
+        let o = evaluate_pair(&pair, Method::Icesight, &mut p, Some(&rect), &mut MatchResult::default());
+        assert!(o.error.is_none(), "{o:?}");
+        o.score
+    };
+    let (with, without) = (run(true), run(false));
+    eprintln!("with: {with:?}\nwithout: {without:?}");
+    assert!(with.precision >= 0.99, "precision {:.3} ({} of {}) with the stage", with.precision, with.tp, with.kept);
+    assert!(with.conductor_tp >= 300, "{} true conductor matches with the stage", with.conductor_tp);
+    assert!(without.fp >= 5 * with.fp.max(1), "{} wrong matches without the stage, {} with", without.fp, with.fp);
+}

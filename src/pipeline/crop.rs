@@ -7,7 +7,7 @@
 //! backdrop the largest bright blob is the sky, which holds most of the border; the conductor
 //! touches it only at its two ends.
 
-use super::crop_lines::LineCrop;
+use super::crop_lines::{Inset, LineCrop};
 use super::{check_range, PipelineError};
 use opencv::core::{self, Mat, Rect, Size};
 use opencv::imgproc;
@@ -69,6 +69,13 @@ pub struct CropConfig {
     /// is worked at the scale that makes it this wide, at most full size (px). 0 = never
     /// (default; the `icesight` preset: `ICESIGHT_MIN_WIDTH_PX`, 30, two correlation patches).
     pub lines_min_width_px: f64,
+    /// With `lines`: the half-size (px, working image) of the correlation patch that must lie
+    /// inside the band around every left key point (the `limb` stage). Near a silhouette the
+    /// patch takes in the limb, which each camera sees at a different point of a curved surface,
+    /// and what lies behind it, at another depth; its correlation peak is then not the disparity
+    /// of the key point's surface point. 0 = off (default; the `icesight` preset:
+    /// `refine.patch_half_px`).
+    pub lines_patch_clear_px: f64,
 }
 
 impl Default for CropConfig {
@@ -90,6 +97,7 @@ impl Default for CropConfig {
             lines_inset: 0.3,
             lines_work_width_px: 640,
             lines_min_width_px: 0.0,
+            lines_patch_clear_px: 0.0,
         }
     }
 }
@@ -108,7 +116,14 @@ impl CropConfig {
         check_range("crop.mask_erode_px", self.mask_erode_px, 0.0, 200.0)?;
         check_range("crop.lines_inset", self.lines_inset, 0.0, 0.95)?;
         check_range("crop.lines_work_width_px", self.lines_work_width_px as f64, 64.0, 8192.0)?;
-        check_range("crop.lines_min_width_px", self.lines_min_width_px, 0.0, 1000.0)
+        check_range("crop.lines_min_width_px", self.lines_min_width_px, 0.0, 1000.0)?;
+        check_range("crop.lines_patch_clear_px", self.lines_patch_clear_px, 0.0, 64.0)
+    }
+
+    /// The left bands' inset for a pair whose epipolar lines run along y (`Some(true)`), x, or
+    /// are not known.
+    fn inset(&self, epipolar_vertical: Option<bool>) -> Inset {
+        Inset { share: self.lines_inset, clear_px: self.lines_patch_clear_px, epipolar_vertical }
     }
 }
 
@@ -165,6 +180,8 @@ pub struct Cropper {
     from_lines: bool,
     /// The last call was [`Cropper::located_width`], and it located in its image's own pixels.
     width_located: bool,
+    /// The epipolar direction of the pair being cropped (see [`Cropper::set_epipolar`]).
+    epipolar_vertical: Option<bool>,
 }
 
 impl Cropper {
@@ -173,13 +190,21 @@ impl Cropper {
         self.find_side(cfg, src, scale, false)
     }
 
+    /// The epipolar lines of the pair cropped next run along image y (`Some(true)`, a vertical
+    /// baseline), along x, or are not known (a raw pair): what the `limb` clearance follows.
+    pub fn set_epipolar(&mut self, vertical: Option<bool>) {
+        self.epipolar_vertical = vertical;
+    }
+
     /// The width across (px) of the narrowest conductor band the `lines` crop locates in an
     /// 8-bit grey image, or `None`.
     pub fn located_width(&mut self, cfg: &CropConfig, grey: &Mat) -> Result<Option<f64>, PipelineError> {
         if grey.channels() != 1 || grey.cols() < 8 || grey.rows() < 8 {
             return Ok(None);
         }
-        let found = self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, 0.0)?;
+        // The width is the bands' own: a band too narrow for a patch at this scale is one the
+        // caller works at a larger scale.
+        let found = self.lines.find(grey, cfg.lines_work_width_px, Inset { clear_px: 0.0, ..cfg.inset(None) }, 0.0)?;
         // `find_as` would locate in these very pixels (it copies only an image that is not).
         self.width_located = grey.is_continuous();
         Ok(found.map(|c| c.width_px))
@@ -220,8 +245,8 @@ impl Cropper {
         if cfg.lines {
             let found = match side {
                 Side::Right => self.lines.find_right(grey, cfg.lines_work_width_px, cfg.margin_px * scale)?,
-                Side::Left => self.lines.find(grey, cfg.lines_work_width_px, cfg.lines_inset, cfg.margin_px * scale)?,
-                Side::LeftAgain => self.lines.find_again(cfg.lines_inset, cfg.margin_px * scale)?,
+                Side::Left => self.lines.find(grey, cfg.lines_work_width_px, cfg.inset(self.epipolar_vertical), cfg.margin_px * scale)?,
+                Side::LeftAgain => self.lines.find_again(cfg.inset(self.epipolar_vertical), cfg.margin_px * scale)?,
             };
             if let Some(c) = found {
                 self.from_lines = cfg.mask_features;

@@ -6,7 +6,9 @@
 //!
 //! The detection mask is the band between the two lines, brought in from each silhouette by a
 //! share of the band's width (there the two views see different backgrounds behind the limb),
-//! for every band the locator proposes (up to two); the crop is their bounding box.
+//! for every band the locator proposes (up to two); the crop is their bounding box. With a
+//! patch clearance (the `limb` stage) the mask also stays a correlation patch's reach inside each
+//! silhouette, so that no patch around a left key point takes in the limb or what lies behind it.
 
 use super::PipelineError;
 use crate::measure::locate::{Band, Hypotheses, Line, Locator};
@@ -45,6 +47,51 @@ pub struct LineCropResult {
     pub width_px: f64,
 }
 
+/// How far a band's detection mask is kept inside each silhouette.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inset {
+    /// The share of the band's half-width left out at each silhouette (0..1).
+    pub share: f64,
+    /// The half-size (px) of a square correlation patch that must lie inside the band around
+    /// every masked pixel, in proportion to how much the silhouette runs across the epipolar
+    /// lines (see [`limb_clearance_px`]); 0 = none.
+    pub clear_px: f64,
+    /// The epipolar lines of the rectified pair run along image y (a vertical baseline), along
+    /// x, or are not known (`None`: a silhouette is taken to cross them fully).
+    pub epipolar_vertical: Option<bool>,
+}
+
+impl Inset {
+    /// No inset: the whole band.
+    pub const NONE: Inset = Inset { share: 0.0, clear_px: 0.0, epipolar_vertical: None };
+}
+
+/// The distance (px) from a line to the farthest pixel of a square patch of half-size `half_px`
+/// centred on a key point: the square's reach along the line's normal, `half_px·(|nx| + |ny|)`,
+/// plus half a pixel, since the patch is centred on the key point's nearest pixel.
+pub fn patch_reach_px(half_px: f64, line: &Line) -> f64 {
+    let (nx, ny) = line.normal();
+    half_px * (nx.abs() + ny.abs()) + 0.5
+}
+
+/// How far (px, along the line's normal) the mask stays inside the silhouette `line`: the patch
+/// reach times `|n·e|`, the share of the silhouette's gradient that lies along the epipolar
+/// direction `e`. That share is what pulls a correlation peak: a silhouette across the
+/// epipolar lines (a vertical baseline under a near-horizontal conductor) fixes the match at
+/// the limb's disparity, and the limb of a cylinder is farther than the surface a key point
+/// inside it sees (by up to R·sin θ at θ from the limb: about 2–3 px of disparity 5–15 px
+/// inside a 30 px half-width on `eval --random` seed 173); a silhouette along them (a
+/// horizontal baseline) does not move the peak along the line.
+pub fn limb_clearance_px(half_px: f64, line: &Line, epipolar_vertical: Option<bool>) -> f64 {
+    let (nx, ny) = line.normal();
+    let across = match epipolar_vertical {
+        Some(true) => ny.abs(),
+        Some(false) => nx.abs(),
+        None => 1.0,
+    };
+    patch_reach_px(half_px, line) * across
+}
+
 /// The row where `line` crosses column `x` (the line is within 50° of horizontal).
 fn row_at(line: &Line, x: f64) -> f64 {
     let (nx, ny) = line.normal();
@@ -54,8 +101,10 @@ fn row_at(line: &Line, x: f64) -> f64 {
 impl LineCrop {
     /// Locates the conductor in `grey` (8-bit, one channel) on a copy at most `work_width` px
     /// wide; `None` when no band is found. `inset` is the share of each band's half-width kept
-    /// out of the mask at each silhouette; `margin_px` grows the crop rectangle.
-    pub fn find(&mut self, grey: &Mat, work_width: i32, inset: f64, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
+    /// out of the mask at each silhouette, `clear_px` the half-size of a square patch that must
+    /// fit inside the band around every masked pixel (see [`patch_reach_px`]; 0 = none);
+    /// `margin_px` grows the crop rectangle.
+    pub fn find(&mut self, grey: &Mat, work_width: i32, inset: Inset, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
         self.left_widths.clear();
         let found = self.find_where(grey, work_width, inset, margin_px, |_| true)?;
         if found.is_some() {
@@ -73,7 +122,7 @@ impl LineCrop {
     /// moves it by the disparity) — and the caller detects in the whole right image.
     pub fn find_right(&mut self, grey: &Mat, work_width: i32, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
         let left = self.left_widths.clone();
-        let found = self.find_where(grey, work_width, 0.0, margin_px, |b| {
+        let found = self.find_where(grey, work_width, Inset::NONE, margin_px, |b| {
             let w = 2.0 * b.half_width_px;
             left.iter().any(|&l| w <= WIDTH_AGREEMENT * l && l <= WIDTH_AGREEMENT * w)
         });
@@ -85,7 +134,7 @@ impl LineCrop {
     /// What [`LineCrop::find`] would give with `inset` and `margin_px` on the image the last
     /// `find` saw, from the bands it located there (the same answer without locating again).
     /// `None` as well when the last call was not a `find` that located bands.
-    pub fn find_again(&mut self, inset: f64, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
+    pub fn find_again(&mut self, inset: Inset, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
         self.left_widths.clear();
         let Some((w, h)) = self.located_size else { return Ok(None) };
         let found = self.crop_bands(w, h, inset, margin_px)?;
@@ -97,7 +146,7 @@ impl LineCrop {
         Ok(found)
     }
 
-    fn find_where(&mut self, grey: &Mat, work_width: i32, inset: f64, margin_px: f64, keep_band: impl Fn(&Band) -> bool) -> Result<Option<LineCropResult>, PipelineError> {
+    fn find_where(&mut self, grey: &Mat, work_width: i32, inset: Inset, margin_px: f64, keep_band: impl Fn(&Band) -> bool) -> Result<Option<LineCropResult>, PipelineError> {
         self.located_size = None;
         self.locator.aim = Some((90f64.to_radians(), AIM_TOLERANCE_DEG.to_radians()));
         if self.locator.locate(grey, work_width, &mut self.hyps).is_err() {
@@ -111,7 +160,7 @@ impl LineCrop {
     }
 
     /// The mask and crop rectangle of the located bands `self.hyps` in a `w`×`h` image.
-    fn crop_bands(&mut self, w: i32, h: i32, inset: f64, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
+    fn crop_bands(&mut self, w: i32, h: i32, inset: Inset, margin_px: f64) -> Result<Option<LineCropResult>, PipelineError> {
         if self.mask_full.rows() != h || self.mask_full.cols() != w || self.mask_full.typ() != CV_8UC1 {
             self.mask_full = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0))?;
         } else {
@@ -125,17 +174,38 @@ impl LineCrop {
                 continue;
             }
             narrowest = narrowest.min(2.0 * half_width_px);
-            let keep = half_width_px * (1.0 - inset.clamp(0.0, 1.0));
+            let keep = half_width_px * (1.0 - inset.share.clamp(0.0, 1.0));
+            // Rows a patch's reach takes from each side (the steeper line's, the lines being
+            // near parallel): the perpendicular reach over the line's vertical component.
+            let steep = edge_a.normal().1.abs().min(edge_b.normal().1.abs());
+            let clear = |l: &Line| limb_clearance_px(inset.clear_px, l, inset.epipolar_vertical);
+            let mut patch_rows = if inset.clear_px > 0.0 { clear(&edge_a).max(clear(&edge_b)) / steep } else { 0.0 };
             let last = (w - 1) as f64;
             // The band's inner polygon: both lines moved towards the axis, across the whole width.
             let axis = |x: f64| 0.5 * (row_at(&edge_a, x) + row_at(&edge_b, x));
             let half = |x: f64| 0.5 * (row_at(&edge_b, x) - row_at(&edge_a, x)).abs();
+            // A band too narrow to hold a patch off both silhouettes anywhere keeps the share
+            // inset alone: its patches take in both limbs, and the depth relief between the
+            // axis and the front is then at most R = half the band's width over f, in
+            // disparity (w/2)·B/Z (at the working scale, the band being narrower than two
+            // patch reaches).
+            if [0.0, last].iter().all(|&x| half(x) <= patch_rows) {
+                patch_rows = 0.0;
+            }
             self.poly.clear();
             let corners = [(0.0, -1.0), (last, -1.0), (last, 1.0), (0.0, 1.0)];
             for (x, side) in corners {
                 let shrink = if half(x) > 0.0 { keep / half_width_px.max(1e-9) } else { 0.0 };
-                let y = axis(x) + side * half(x) * shrink;
-                self.poly.push(Point::new(x.round() as i32, y.round() as i32));
+                let inner = (half(x) * shrink).min(half(x) - patch_rows).max(0.0);
+                let y = axis(x) + side * inner;
+                // With a patch to keep inside, round towards the axis (the filled polygon
+                // includes its boundary pixels).
+                let y = match (patch_rows > 0.0, side < 0.0) {
+                    (false, _) => y.round(),
+                    (true, true) => y.ceil(),
+                    (true, false) => y.floor(),
+                };
+                self.poly.push(Point::new(x.round() as i32, y as i32));
                 let outer = axis(x) + side * half(x);
                 (x0, x1) = (x0.min(x), x1.max(x));
                 (y0, y1) = (y0.min(outer), y1.max(outer));
@@ -222,6 +292,53 @@ mod tests {
             // Without a width check just before, it locates (a right crop came between).
             assert_eq!(reused.find_left_again(&cfg, left, scale).unwrap(), want);
         }
+    }
+
+    /// The `limb` stage (`crop.lines_patch_clear_px`): on the 24 px band no masked pixel's
+    /// 15×15 correlation patch (half-size 7) reaches past a true silhouette by more than 1 px
+    /// (the located line is a fit through the rendered staircase edge, up to half a pixel from
+    /// it, and the polygon is rasterised to whole pixels), and the band's axis stays in the
+    /// mask. Without the stage the inset alone (0.3 of the 12 px half-width, 3.6 px) leaves
+    /// pixels up to 8.4 px from the axis, whose patches reach past a silhouette by 5 px here: the
+    /// first assert fails without the stage, and the test checks that too. With a clearance too
+    /// large for the band the share inset alone stays.
+    #[test]
+    fn with_the_limb_stage_no_masked_patch_crosses_a_silhouette() {
+        let img = trees(true);
+        let half = 7;
+        // The largest distance (rows) a masked pixel's patch reaches past the band, which holds
+        // the rows [top, top + 24) of each column; and the mask at the axis of a few columns.
+        let reach_past = |clear: f64| {
+            let cfg = CropConfig { lines: true, margin_px: 4.0, lines_patch_clear_px: clear, ..CropConfig::default() };
+            let mut c = Cropper::default();
+            let crop = c.find(&cfg, &img, 1.0).unwrap();
+            assert!(crop.found && crop.masked, "{crop:?}");
+            let (r, m) = (crop.rect, c.mask());
+            let mut worst = f64::NEG_INFINITY;
+            for v in 0..r.height {
+                for u in 0..r.width {
+                    if *m.at_2d::<u8>(v, u).unwrap() == 0 {
+                        continue;
+                    }
+                    let (x, y) = (u + r.x, v + r.y);
+                    for px in x - half..=x + half {
+                        let top = (138.0 - 0.05 * px as f64).ceil();
+                        worst = worst.max(top - (y - half) as f64).max((y + half) as f64 - (top + 23.0));
+                    }
+                }
+            }
+            let axis = [20, 100, 200, 300, 380].map(|x| *m.at_2d::<u8>((138.0 - 0.05 * x as f64 + 12.0).round() as i32 - r.y, x - r.x).unwrap());
+            (worst, axis)
+        };
+        let (with, axis) = reach_past(7.0);
+        assert!(with <= 1.0, "a masked patch reaches {with} px past a silhouette with the stage");
+        assert_eq!(axis, [255; 5], "the axis is not in the mask everywhere");
+        let (without, _) = reach_past(0.0);
+        eprintln!("reach past a silhouette: {with} px with the stage, {without} px without");
+        assert!(without > 3.0, "without the stage the patches reach only {without} px past a silhouette");
+        // A band narrower than two patch reaches keeps the share inset alone.
+        let (narrow, _) = reach_past(12.0);
+        assert_eq!(narrow, without);
     }
 
     #[test]

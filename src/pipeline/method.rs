@@ -120,7 +120,7 @@ pub const ICESIGHT_FLANK_RATIO: f64 = 0.75;
 pub const ICESIGHT_MIN_WIDTH_PX: f64 = 30.0;
 
 /// Names accepted by [`PipelineConfig::set_stage`].
-pub const STAGE_NAMES: [&str; 20] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine", "mutual", "uniqueness", "subpixel", "consensus", "windows", "flank", "lines", "min_width"];
+pub const STAGE_NAMES: [&str; 21] = ["preprocess", "enhance", "msr", "clahe", "unsharp", "wavelet", "bilateral", "guided", "crop", "features", "matching", "refine", "mutual", "uniqueness", "subpixel", "consensus", "windows", "flank", "lines", "min_width", "limb"];
 
 impl PipelineConfig {
     /// The settings of a named method. The stage structs' defaults are icesight's choices; the
@@ -153,7 +153,7 @@ impl PipelineConfig {
             Method::Icesight => PipelineConfig {
                 preprocess: PreprocessConfig::default(),
                 enhance: EnhanceConfig::default(),
-                crop: CropConfig { lines: true, lines_min_width_px: ICESIGHT_MIN_WIDTH_PX, ..CropConfig::default() },
+                crop: CropConfig { lines: true, lines_min_width_px: ICESIGHT_MIN_WIDTH_PX, lines_patch_clear_px: RefineConfig::default().patch_half_px as f64, ..CropConfig::default() },
                 features: FeatureConfig::default(),
                 matching: MatchConfig::default(),
                 refine: RefineConfig { flank_ratio: ICESIGHT_FLANK_RATIO, ..RefineConfig::default() },
@@ -202,8 +202,10 @@ impl PipelineConfig {
             "mutual" => &mut self.matching.cross_check,
             "subpixel" => &mut self.refine.subpixel,
             "lines" => &mut self.crop.lines,
-            "uniqueness" | "consensus" | "windows" | "flank" | "min_width" => {
+            "uniqueness" | "consensus" | "windows" | "flank" | "min_width" | "limb" => {
+                let patch_px = self.refine.patch_half_px as f64;
                 let (field, default) = match name {
+                    "limb" => (&mut self.crop.lines_patch_clear_px, patch_px),
                     "uniqueness" => (&mut self.refine.uniqueness, GENERAL_UNIQUENESS),
                     "flank" => (&mut self.refine.flank_ratio, ICESIGHT_FLANK_RATIO),
                     "min_width" => (&mut self.crop.lines_min_width_px, ICESIGHT_MIN_WIDTH_PX),
@@ -211,7 +213,7 @@ impl PipelineConfig {
                     _ => (&mut self.refine.consistency_px, RefineConfig::default().consistency_px),
                 };
                 // A switched-on stage with no value takes its preset's (general, or icesight's for
-                // flank and min_width).
+                // flank and min_width; limb the correlation patch's half-size).
                 *field = match (on, *field > 0.0) {
                     (false, _) => 0.0,
                     (true, true) => *field,
@@ -386,6 +388,7 @@ impl Pipeline {
             }
         }
         self.scale = s;
+        self.cropper.set_epipolar(geom.is_rectified().then(|| geom.is_vertical()));
         let inputs: [&Mat; 2] = [left, right];
         for (side, &input) in inputs.iter().enumerate() {
             let ready = if side == 0 { left_ready.take() } else { None };
