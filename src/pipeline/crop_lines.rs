@@ -79,9 +79,9 @@ pub fn patch_reach_px(half_px: f64, line: &Line) -> f64 {
 /// direction `e`. That share is what pulls a correlation peak: a silhouette across the
 /// epipolar lines (a vertical baseline under a near-horizontal conductor) fixes the match at
 /// the limb's disparity, and the limb of a cylinder is farther than the surface a key point
-/// inside it sees (by up to R·sin θ at θ from the limb: about 2–3 px of disparity 5–15 px
-/// inside a 30 px half-width on `eval --random` seed 173); a silhouette along them (a
-/// horizontal baseline) does not move the peak along the line.
+/// inside it sees (by R·sin θ at θ from the limb: 2.4–3.2 px of disparity 5–10 px inside the
+/// 25 px half-width of `eval --random` seed 173, where 2–3 px was observed); a silhouette along
+/// them (a horizontal baseline) does not move the peak along the line.
 pub fn limb_clearance_px(half_px: f64, line: &Line, epipolar_vertical: Option<bool>) -> f64 {
     let (nx, ny) = line.normal();
     let across = match epipolar_vertical {

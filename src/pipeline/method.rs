@@ -4,7 +4,8 @@
 //! chain of Nusantika et al. (colour enhancement, crop, ORB ∪ SIFT, multi-threshold MAGSAC
 //! homography). The baselines share the paper's refinement so the comparison isolates the earlier
 //! stages. `icesight`: rectify, grey at s = 0.5, crop to the conductor (detection masked to its
-//! inside), CLAHE + wavelet on the crop only, SIFT, ratio-test matching in the epipolar band, a
+//! inside, a correlation patch's reach off each silhouette that crosses the epipolar lines),
+//! CLAHE + wavelet on the crop only, SIFT, ratio-test matching in the epipolar band, a
 //! second pass in a disparity window propagated from the first, sub-pixel correlation along the
 //! epipolar line, neighbour-consistency of disparity; a fundamental matrix on raw pairs.
 //! `general`: rectified pairs that are not a conductor view (no crop, s = 1, SIFT in the epipolar
