@@ -2,7 +2,7 @@
 //! judged against the scene's exact geometry; the `icesight` precision floor on a CI subset.
 
 use icesight::eval::random_match::{rigs, run_random_matches, scene_lines, table, MatchOptions};
-use icesight::eval::{evaluate_pair, Pair};
+use icesight::eval::{evaluate_pair, Pair, PairScore};
 use icesight::pipeline::{MatchResult, Method, Pipeline, PipelineConfig};
 use icesight::stereo::Rectifier;
 use icesight::synth::{self, Preset, SceneConfig};
@@ -49,6 +49,23 @@ fn eval_random_prints_the_table_for_the_methods() {
     assert!(doc["rigs"]["lab"][0]["pooled_precision"].is_number(), "{doc}");
 }
 
+/// The `icesight` method's score on the scene of `cfg` with the pipeline stage `stage` on and off.
+fn with_and_without(cfg: &SceneConfig, stage: &str) -> (PairScore, PairScore) {
+    let scene = synth::render(cfg).expect("renders");
+    let (w, h) = (scene.left.cols() as u32, scene.left.rows() as u32);
+    let rect = Rectifier::new(&scene.calib, w, h).expect("rectifies");
+    let pair = Pair { name: stage.into(), left: scene.left, right: scene.right, calib: Some(scene.calib), truth: Box::new(scene.truth) };
+    let run = |on: bool| {
+        let mut c = PipelineConfig::preset(Method::Icesight);
+        c.set_stage(stage, on).expect("a stage");
+        let mut p = Pipeline::new(c).expect("a pipeline");
+        let o = evaluate_pair(&pair, Method::Icesight, &mut p, Some(&rect), &mut MatchResult::default());
+        assert!(o.error.is_none(), "{o:?}");
+        o.score
+    };
+    (run(true), run(false))
+}
+
 /// The `min_width` stage (`crop.lines_min_width_px`, the `icesight` preset's 30 px): a lab
 /// conductor 41 px across at full size (2.6 m away), 20 px at the preset's s = 0.5, is worked at
 /// the scale that makes it 30 px wide (s ≈ 0.73); the crop's mask keeps only its inner 70 %, so
@@ -57,19 +74,7 @@ fn eval_random_prints_the_table_for_the_methods() {
 fn a_narrow_conductor_is_worked_at_a_larger_scale() {
     let mut cfg = SceneConfig::preset(Preset::Lab, 3);
     (cfg.distance_m, cfg.wall_z_m) = (2.6, 6.0);
-    let scene = synth::render(&cfg).expect("renders");
-    let (w, h) = (scene.left.cols() as u32, scene.left.rows() as u32);
-    let rect = Rectifier::new(&scene.calib, w, h).expect("rectifies");
-    let pair = Pair { name: "narrow".into(), left: scene.left, right: scene.right, calib: Some(scene.calib), truth: Box::new(scene.truth) };
-    let run = |on: bool| {
-        let mut c = PipelineConfig::preset(Method::Icesight);
-        c.set_stage("min_width", on).expect("a stage");
-        let mut p = Pipeline::new(c).expect("a pipeline");
-        let o = evaluate_pair(&pair, Method::Icesight, &mut p, Some(&rect), &mut MatchResult::default());
-        assert!(o.error.is_none(), "{o:?}");
-        o.score
-    };
-    let (with, without) = (run(true), run(false));
+    let (with, without) = with_and_without(&cfg, "min_width");
     eprintln!("with: {with:?}\nwithout: {without:?}");
     assert!(with.precision >= 0.95, "precision {:.3} with the stage", with.precision);
     assert!(with.conductor_tp >= 30, "{} true conductor matches with the stage", with.conductor_tp);
@@ -88,19 +93,7 @@ fn matches_off_the_limb_stay_true_on_a_vertical_baseline() {
     let mut cfg = SceneConfig::preset(Preset::Lab, 1);
     (cfg.vertical_baseline, cfg.distance_m, cfg.diameter_m) = (true, 0.8, 0.12);
     (cfg.background, cfg.wall_z_m) = (synth::Background::Wall, 1.5);
-    let scene = synth::render(&cfg).expect("renders");
-    let (w, h) = (scene.left.cols() as u32, scene.left.rows() as u32);
-    let rect = Rectifier::new(&scene.calib, w, h).expect("rectifies");
-    let pair = Pair { name: "limb".into(), left: scene.left, right: scene.right, calib: Some(scene.calib), truth: Box::new(scene.truth) };
-    let run = |on: bool| {
-        let mut c = PipelineConfig::preset(Method::Icesight);
-        c.set_stage("limb", on).expect("a stage");
-        let mut p = Pipeline::new(c).expect("a pipeline");
-        let o = evaluate_pair(&pair, Method::Icesight, &mut p, Some(&rect), &mut MatchResult::default());
-        assert!(o.error.is_none(), "{o:?}");
-        o.score
-    };
-    let (with, without) = (run(true), run(false));
+    let (with, without) = with_and_without(&cfg, "limb");
     eprintln!("with: {with:?}\nwithout: {without:?}");
     assert!(with.precision >= 0.99, "precision {:.3} ({} of {}) with the stage", with.precision, with.tp, with.kept);
     assert!(with.conductor_tp >= 300, "{} true conductor matches with the stage", with.conductor_tp);
