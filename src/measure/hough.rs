@@ -91,20 +91,18 @@ impl Hough {
             if n == 0 {
                 continue;
             }
-            // Judge row m = n − 1 against rows m − 1 (zero for m = 0) and n.
+            // Judge row m = n − 1 against rows m − 1 and n. For m = 0 the slot of row m − 1 is
+            // slot 2, not written before n = 2: it holds the zeros the accumulator was cleared to.
             let m = n - 1;
-            let (mid, next) = (m % 3, n % 3);
+            let (mid, next, prev) = (m % 3, n % 3, (m + 2) % 3);
             let a: &[i32] = &self.accum;
-            let zero_prev = m == 0;
-            let prev = (m + 2) % 3;
             // Most cells are at or below the threshold: runs of 16 with none above are skipped
             // in one vectorised test; the rest are judged cell by cell, in the same order.
             for (c, chunk) in a[mid * stride + 1..mid * stride + 1 + numrho].chunks(16).enumerate() {
                 if chunk.iter().fold(false, |any, &v| any | (v > threshold)) {
                     for (i, &v) in chunk.iter().enumerate() {
                         let r = 1 + 16 * c + i;
-                        let up = if zero_prev { 0 } else { a[prev * stride + r] };
-                        if v > threshold && v > a[mid * stride + r - 1] && v >= a[mid * stride + r + 1] && v > up && v >= a[next * stride + r] {
+                        if v > threshold && v > a[mid * stride + r - 1] && v >= a[mid * stride + r + 1] && v > a[prev * stride + r] && v >= a[next * stride + r] {
                             // The cell's index in a layout of all angles (a zero row before the
                             // first): angle, then distance, as OpenCV orders ties.
                             self.peaks.push((v, (m + 1) * stride + r));
