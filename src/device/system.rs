@@ -1,5 +1,6 @@
 //! What the process tells the OS and reads from it: systemd notifications (`NOTIFY_SOCKET`
-//! datagrams, `sd_notify(3)` protocol), the watchdog period, resident memory from `/proc`.
+//! datagrams, `sd_notify(3)` protocol), the watchdog period, resident memory from `/proc`, the
+//! allocator's mmap threshold.
 
 use std::time::Duration;
 
@@ -42,6 +43,33 @@ pub fn watchdog_timeout() -> Option<Duration> {
     }
     let usec: u64 = std::env::var("WATCHDOG_USEC").ok()?.trim().parse().ok()?;
     (usec > 0).then(|| Duration::from_micros(usec))
+}
+
+/// The allocator's threshold above which a block gets its own mapping (returned to the OS when
+/// freed), pinned to glibc's starting value of 128 KiB.
+pub const MMAP_THRESHOLD_BYTES: i32 = 128 * 1024;
+
+/// Pins glibc's mmap threshold (and with it the trim threshold) so the process's resident memory
+/// stays flat. Left alone, glibc raises the threshold to the size of the largest mapped block
+/// freed so far; each rise moves the image buffers of that size into the heap arenas, so resident
+/// memory steps up at moments that depend on thread timing: the 500-measurement soak grew by
+/// 0.1–1.6 MB between measurement 100 and 500 when another process shared the CPU, and with the
+/// threshold pinned by 0–0.12 MB at about 6 MB less resident memory (`icesight soak` with and
+/// without `MALLOC_MMAP_THRESHOLD_=131072`, two soaks side by side, three times each). An explicit
+/// `MALLOC_MMAP_THRESHOLD_` in the environment wins. Returns false where not applied.
+pub fn pin_allocator() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        if std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_some() {
+            return false;
+        }
+        // SAFETY: mallopt only sets allocator parameters; it takes glibc's own lock.
+        unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) == 1 }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
+    }
 }
 
 /// Resident set size now (bytes), `VmRSS` of `/proc/self/status` (in kB there, so independent of
