@@ -340,7 +340,8 @@ fn the_other_renderers_scenes_give_right_numbers_or_none() {
 
 /// Issue 14, item 4: a member or spacer clamp crossing just in front of the conductor covers both
 /// silhouettes over a stretch of stations; those stations must not pull the lines. Both rigs, a
-/// thin and a thick member, dark and bright, crossing at 75° and 90°. When this test was written
+/// thin and a thick member, dark and bright, crossing at 75° and 90°: the number is the one
+/// measured without the member. When this test was written
 /// every such case gave |error| ≤ 0.11 mm `ok` (36 cases: 60–90°, 0.5–2 × D, albedo 0.2 and 0.9),
 /// and still passed with the line fit's 3σ rejection switched off: the covered stations find no
 /// edge pair in their search window and drop out before the fit, so no RANSAC over stations is
@@ -355,10 +356,14 @@ fn a_member_crossing_the_conductor_leaves_the_number_unchanged() {
             c.look.occluder_albedo = albedo;
         });
         let (m, _, scene, _) = run(&cfg);
+        let (clear, ..) = run(&lab(1, |c| c.vertical_baseline = vertical));
         let truth_mm = scene.truth.diameter_m * 1000.0;
         let err = m.diameter_mm - truth_mm;
-        eprintln!("vertical {vertical}, {angle_deg}°, {scale} × D, albedo {albedo}: {:.2} ± {:.2} mm {:?} (error {err:+.2})", m.diameter_mm, m.diameter_sigma_mm, m.quality);
-        assert_eq!(m.quality, Quality::Ok, "{m:?}");
+        eprintln!("vertical {vertical}, {angle_deg}°, {scale} × D, albedo {albedo}: {:.2} ± {:.2} mm {:?} (error {err:+.2}; without the member {:.2} ± {:.2} mm {:?})", m.diameter_mm, m.diameter_sigma_mm, m.quality, clear.diameter_mm, clear.diameter_sigma_mm, clear.quality);
+        // A number (since the silhouettes' blur term of 2026-12-20 the 2 × D bright member's σ
+        // is 1.0 mm, `degraded` on the line), right, and the one measured without the member.
+        assert_ne!(m.quality, Quality::Invalid, "{m:?}");
         assert!(err.abs() <= 1.0f64.max(3.0 * m.diameter_sigma_mm), "{err:+.2} mm");
+        assert!((m.diameter_mm - clear.diameter_mm).abs() <= 0.25, "the member moved the number by {:+.2} mm", m.diameter_mm - clear.diameter_mm);
     }
 }

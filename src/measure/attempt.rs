@@ -90,6 +90,17 @@ fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64
     })
 }
 
+/// The tangent planes of the attempt's four silhouettes at `range_m` (left a, left b, right a,
+/// right b), `None` for an edge seen at fewer than `min_stations` stations (it did not join the
+/// fit).
+pub(super) fn silhouette_planes(a: &Attempt, rect: &Rectifier, range_m: f64, min_stations: usize) -> [Option<TangentPlane>; 4] {
+    let l = planes_of(&a.sil_l, &a.bands.0, rect.p1(), Point3::origin(), range_m);
+    let r = planes_of(&a.sil_r, &a.bands.1, rect.p2(), rect.right_centre_rectified(), range_m);
+    let edges = [&a.sil_l.a, &a.sil_l.b, &a.sil_r.a, &a.sil_r.b];
+    let planes = [l[0], l[1], r[0], r[1]];
+    std::array::from_fn(|i| (edges[i].points.len() >= min_stations).then_some(planes[i]))
+}
+
 impl Scratch {
     /// Forgets the silhouettes of the last measurement's bands (their lists are kept).
     pub(super) fn new_bands(&mut self) {

@@ -48,6 +48,14 @@ pub struct CylinderFit {
     pub point_sigma_m: f64,
 }
 
+impl CylinderFit {
+    /// How far `p` misses being tangent to this cylinder (m): the axis's distance from the plane
+    /// less the radius, signed (positive: the plane passes outside the surface).
+    pub fn plane_miss_m(&self, p: &TangentPlane) -> f64 {
+        (p.plane.xyz().dot(&self.axis_point.coords) + p.plane.w).abs() - self.radius_m
+    }
+}
+
 /// Why the cylinder could not be fitted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FitFailure {
@@ -311,6 +319,26 @@ mod tests {
         planes.extend(tangent_planes_from(Point3::new(0.0, 0.2, 0.0), axis_p, a, r));
         let f = fit(&planes, &[], 20, &mut FitScratch::default()).expect("fit");
         assert!((f.radius_m - r).abs() < 1e-6, "radius {}", f.radius_m);
+    }
+
+    #[test]
+    fn planes_no_one_cylinder_meets_miss_it() {
+        let (axis_p, a, r) = (Point3::new(0.0, 0.01, 1.5), Vector3::new(1.0, 0.02, 0.1).normalize(), 0.041);
+        let (c1, c2) = (Point3::origin(), Point3::new(0.0, 0.2, 0.0));
+        let four = |r2: f64| {
+            let mut planes = tangent_planes_from(c1, axis_p, a, r).to_vec();
+            planes.extend(tangent_planes_from(c2, axis_p, a, r2));
+            let f = fit(&planes, &[], 20, &mut FitScratch::default()).expect("fit");
+            (f, planes.iter().map(|p| f.plane_miss_m(p)).collect::<Vec<_>>())
+        };
+        // One cylinder's silhouettes are its tangent planes.
+        let (_, misses) = four(r);
+        assert!(misses.iter().all(|m| m.abs() < 1e-7), "{misses:?}");
+        // A section 4 mm wider seen from the second camera (ice out of round): no circle is
+        // tangent to all four planes; the fit leaves each missing by a part of the 2 mm.
+        let (wide, misses) = four(r + 0.002);
+        let rms = (misses.iter().map(|m| m * m).sum::<f64>() / 4.0).sqrt();
+        assert!(rms > 3e-4 && rms < 2e-3, "misses {misses:?} m, radius {}", wide.radius_m);
     }
 
     #[test]

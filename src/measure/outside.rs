@@ -48,6 +48,18 @@ pub struct EdgeSpread {
 /// noise in the two moments).
 pub const MAX_INNER_TO_OUTER: f64 = 1.2;
 
+/// What a resolved step's position is known to at best, per px of its blur (`blur_px`). A smooth
+/// body's shading near its limb goes as the square root of the distance from it (the surface
+/// normal turns as √u), too steep at the limb for the first-order shift: blurred by a Gaussian
+/// σ, a limb C·step + g·√u has its gradient peak inside the outline by 0.20 σ at ρ = g√σ/C = 0.5,
+/// 0.32 σ at 1, 0.46 σ at 2, 0.68 σ at 10, and 0.76 σ where the limb has no step of its own
+/// (the 1D profile integrated numerically). How steep the shading is within the blur is not seen
+/// in the profile, so the offset is taken as unknown between 0 and 0.76 σ: its standard
+/// deviation, 0.76 σ/√12. On 500 randomized renders the answers' edges (diameter error less
+/// the range's share, in px) lay 0.2 px off at the median and 1.1 px at the 90th percentile, the
+/// blurred ones the most and mostly inside; the measured blur of a sharp render is 0.6–0.7 px.
+pub const LIMB_PER_BLUR: f64 = 0.76 / 3.464_101_615_137_754_6;
+
 impl EdgeSpread {
     /// What the edge's position is known to (px) for blur and shading: the shift; where the band
     /// is not resolved, or the step is no larger than what the shading changes across the blur
@@ -73,6 +85,7 @@ impl EdgeSpread {
         } else {
             self.shift_px.abs()
         };
+        let term = term.max(LIMB_PER_BLUR * self.blur_px);
         if self.inner_px > MAX_INNER_TO_OUTER * self.blur_px {
             term.max(3f64.sqrt() * self.blur_px)
         } else {
@@ -299,6 +312,24 @@ mod tests {
         let s = spread_near(&px, 30, 60);
         let err = ya - peak(&px, 30);
         assert!(err.abs() < 0.3 && s.inner_px <= MAX_INNER_TO_OUTER * s.blur_px, "{err:+.2} px, {s:?}");
+    }
+
+    #[test]
+    fn a_limb_whose_shading_steepens_as_the_square_root_is_covered_by_the_blur_term() {
+        // A conductor darker than the sky (250), its limb at 200 (a step of 50), darker inward
+        // as 41·√(distance from the limb): ρ = g√σ/C = 1 at σ 1.5 px. The peak lies 0.59 px
+        // inside the outline (0.34 of the measured 1.75 px blur; the 1D model says 0.32), twice
+        // the first-order shift from the slope measured 4–6 px in (0.27); the blur term covers
+        // it within 2 of its σ, the shift alone did not.
+        let (ya, yb, sigma) = (30.0, 60.0, 1.5);
+        let r = 0.5 * (yb - ya);
+        let px = band_shaded(ya, yb, 250.0, |u| 200.0 - 41.0 * (r - u.abs()).max(0.0).sqrt(), sigma, 90);
+        let s = spread_near(&px, 30, 60);
+        let err = ya - peak(&px, 30);
+        assert!(err < -0.2 && err.abs() > 2.0 * s.shift_px.abs(), "{err:+.2} px, {s:?}");
+        assert!(s.inner_px <= MAX_INNER_TO_OUTER * s.blur_px, "a step's halves: {s:?}");
+        assert!(err.abs() <= 2.0 * s.systematic_px(), "{err:+.2} px against {:.2}: {s:?}", s.systematic_px());
+        assert!(s.systematic_px() >= LIMB_PER_BLUR * s.blur_px);
     }
 
     #[test]

@@ -84,6 +84,27 @@ pub fn edge_floor_px(e: &super::edges::EdgeFit) -> f64 {
     e.systematic_px.max(EDGE_FLOOR_PX)
 }
 
+/// What the silhouettes leave of the diameter unexplained by one cylinder (m). The silhouettes
+/// of one cylinder meet it within their edges' systematic terms (`sys_m`, at the conductor); how
+/// far the tangent plane of each edge that joined the fit misses it beyond that is a section the
+/// cylinder does not explain (ice out of round seen from two directions, an edge off the limb in
+/// one image). A least-squares fit leaves in its misses only what its parameters cannot absorb,
+/// so the edges' error is estimated over the misses' degrees of freedom: n planes less the 3
+/// they fix where they fix the range (centre and radius across the axis), less 2 where the
+/// texture fixes it (`planes_fix_range` false), at least 1. Independent edge errors of that size
+/// move the mean of the two cameras' widths by it times √n / 2.
+pub fn unexplained_m(misses: &[Option<f64>; 4], sys_m: &[f64; 4], planes_fix_range: bool) -> f64 {
+    let (mut sq, mut n) = (0.0, 0u32);
+    for (m, s) in misses.iter().zip(sys_m) {
+        if let Some(m) = m {
+            sq += (m.abs() - s).max(0.0).powi(2);
+            n += 1;
+        }
+    }
+    let dof = n.saturating_sub(if planes_fix_range { 3 } else { 2 }).max(1);
+    (sq / f64::from(dof)).sqrt() * f64::from(n).sqrt() / 2.0
+}
+
 /// Grey copy of `src` in `dst`, stretched to the full 0–255 range through `tmp` so that the
 /// fixed step thresholds mean the same in low light as in daylight.
 fn grey(src: &Mat, dst: &mut Mat, tmp: &mut Mat) -> Result<(), MeasureError> {
@@ -238,13 +259,18 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
         tracing::debug!(spread = ?spread, texture_px = e.systematic_px, "edge spread");
         edge_floor_px(e).max(spread.map_or(f64::INFINITY, |s| s.systematic_px()))
     };
-    let sys_px = 0.5 * (sys(&gl, &sil_l.a, &sil_l.b).hypot(sys(&gl, &sil_l.b, &sil_l.a)) + sys(&gr, &sil_r.a, &sil_r.b).hypot(sys(&gr, &sil_r.b, &sil_r.a)));
+    let edge_sys_px = [sys(&gl, &sil_l.a, &sil_l.b), sys(&gl, &sil_l.b, &sil_l.a), sys(&gr, &sil_r.a, &sil_r.b), sys(&gr, &sil_r.b, &sil_r.a)];
+    let sys_px = 0.5 * (edge_sys_px[0].hypot(edge_sys_px[1]) + edge_sys_px[2].hypot(edge_sys_px[3]));
+    let m_per_px = distance_m / rect.focal_px();
+    let misses = super::attempt::silhouette_planes(chosen, rect, distance_m, cfg.min_stations).map(|p| p.map(|p| fit.plane_miss_m(&p)));
+    let model_mm = 1000.0 * unexplained_m(&misses, &edge_sys_px.map(|s| s * m_per_px), !chosen.checks.range.applies);
     details.keep(chosen);
-    let sys_mm = sys_px * distance_m / rect.focal_px() * 1000.0;
+    let sys_mm = sys_px * m_per_px * 1000.0;
     // A range known to δ px of disparity scales the diameter by δ / d.
     let disparity_px = rect.disparity_at_px(fit.axis_point.z);
     let range_mm = diameter_mm * details.checks.map_or(0.0, |c| c.range_sigma_px()) / disparity_px;
-    let sigma_mm = (2.0 * fit.radius_sigma_m * 1000.0).hypot(sys_mm).hypot(range_mm);
+    tracing::debug!(radius_mm = 2e3 * fit.radius_sigma_m, sys_mm, range_mm, model_mm, ?misses, ?edge_sys_px, m_per_px, "diameter sigma terms");
+    let sigma_mm = (2.0 * fit.radius_sigma_m * 1000.0).hypot(sys_mm).hypot(range_mm).hypot(model_mm);
     let t = radial_thickness_mm(diameter_mm, cfg.bare_diameter_mm);
     let mut m = Measurement {
         diameter_mm,
@@ -275,4 +301,25 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
         m.reason = Reason::TooFewMatches;
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_what_the_planes_miss_beyond_their_edge_terms_is_unexplained() {
+        let sys = [2e-4; 4];
+        // Every plane within its edge's term: one cylinder explains the silhouettes.
+        assert_eq!(unexplained_m(&[Some(1e-4), Some(-2e-4), Some(0.0), Some(1.5e-4)], &sys, true), 0.0);
+        // One plane 1.2 mm off (1 mm beyond its term). Four planes that fix the range leave one
+        // degree of freedom: edges off by 1 mm, the mean of two widths by √4 / 2 of it.
+        let one = [Some(1.2e-3), Some(0.0), Some(0.0), Some(0.0)];
+        assert!((unexplained_m(&one, &sys, true) - 1e-3).abs() < 1e-12);
+        // Where the texture fixes the range the planes fix two parameters, two are left.
+        assert!((unexplained_m(&one, &sys, false) - 1e-3 / 2f64.sqrt()).abs() < 1e-12);
+        // An edge that did not join the fit does not count, however far its plane lies.
+        assert_eq!(unexplained_m(&[Some(0.0), Some(0.0), Some(0.0), None], &sys, true), 0.0);
+        assert_eq!(unexplained_m(&[None; 4], &sys, true), 0.0);
+    }
 }

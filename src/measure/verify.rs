@@ -79,13 +79,14 @@ impl Checks {
 
     /// The disparity uncertainty the range check leaves (px): where the images agree best a
     /// little away from the fitted disparity (within the peak), the range is not known better
-    /// than that offset; where the texture does not fix it, what the silhouettes leave.
+    /// than that offset, nor better than the blocks fix the best offset (a broad peak);
+    /// where the texture does not fix it, what the silhouettes leave.
     pub fn range_sigma_px(&self) -> f64 {
         let r = &self.range;
         if !r.applies {
             0.0
         } else if r.texture_fixes() {
-            r.peak_offset_px.abs()
+            r.peak_offset_px.abs().max(r.peak_sigma_px)
         } else if r.silhouettes_settle() {
             r.silhouette_sigma_px.max(r.peak_offset_px.abs())
         } else {

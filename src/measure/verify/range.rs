@@ -10,6 +10,9 @@ use nalgebra::{Matrix3x4, Point3, Vector3};
 /// ambiguous.
 pub const MAX_SECOND_PEAK_SHARE: f64 = 0.7;
 
+/// Profiles drawn from the blocks with replacement to tell how well they fix the best offset.
+pub const BOOTSTRAP_DRAWS: usize = 64;
+
 /// Smallest photo-consistency peak that says the texture was matched at all (block-wise
 /// normalised correlation with the shading removed; pure sensor noise gives about 0).
 pub const MIN_PEAK: f64 = 0.25;
@@ -30,6 +33,12 @@ pub struct RangeAgreement {
     pub second: f64,
     /// Half width of the peak at half its height (px); infinite for a plateau.
     pub half_width_px: f64,
+    /// How well the blocks fix the best match's offset (px): the RMS distance of the best
+    /// offset of [`BOOTSTRAP_DRAWS`] profiles, each from the blocks drawn with replacement
+    /// (a bootstrap), from `peak_offset_px`. A peak broad against the blocks' disagreement
+    /// (streaks along the conductor) leaves the range open by this much however well its top
+    /// sits at the fitted disparity.
+    pub peak_sigma_px: f64,
     /// The disparity uncertainty the silhouettes alone leave (px): their position uncertainty
     /// over the sine of the angle between the conductor and the epipolar lines; infinite (or
     /// zero when not set) where they run along them.
@@ -61,6 +70,11 @@ pub struct VerifyScratch {
     cells: Vec<(f64, f64, u32)>,
     blocks: Vec<(f64, f64, f64)>,
     profile: Vec<f64>,
+    /// Each block's correlation at each offset (offset-major; NaN where it says nothing).
+    block_corr: Vec<f64>,
+    /// Draws of one bootstrap profile: how often each block was drawn.
+    weights: Vec<u32>,
+    resampled: Vec<f64>,
 }
 
 /// The nearest intersection of the ray `t·dir` (t > 0, from the left camera centre) with the
@@ -100,8 +114,8 @@ pub struct RangeParams {
 /// whole pixels near the fitted disparity and every second pixel farther out.
 #[allow(clippy::too_many_arguments)]
 pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1: &Matrix3x4<f64>, p2: &Matrix3x4<f64>, vertical: bool, params: &RangeParams, s: &mut VerifyScratch) -> RangeAgreement {
-    let mut out = RangeAgreement { applies: true, samples: 0, peak: 0.0, peak_offset_px: f64::NAN, second: 0.0, silhouette_sigma_px: f64::INFINITY, half_width_px: f64::INFINITY };
-    let VerifyScratch { samples, cells, blocks, profile } = s;
+    let mut out = RangeAgreement { applies: true, samples: 0, peak: 0.0, peak_offset_px: f64::NAN, second: 0.0, silhouette_sigma_px: f64::INFINITY, half_width_px: f64::INFINITY, peak_sigma_px: f64::INFINITY };
+    let VerifyScratch { samples, cells, blocks, profile, block_corr, weights, resampled } = s;
     samples.clear();
     let (f, fy, cx, cy) = (p1[(0, 0)], p1[(1, 1)], p1[(0, 2)], p1[(1, 2)]);
     let (nx, ny) = band.axis.normal();
@@ -146,10 +160,13 @@ pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1:
     }
     let n_cells = (k / per_block + 1) * rows;
     let reach = params.search_px.round().max(2.0) as i64;
+    let n_blocks = n_cells / rows;
     profile.clear();
+    block_corr.clear();
     for off in -reach..=reach {
         if off.abs() > 8 && off % 2 != 0 {
             profile.push(f64::NAN);
+            block_corr.resize(block_corr.len() + n_blocks, f64::NAN);
             continue;
         }
         let off = off as f64;
@@ -168,7 +185,7 @@ pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1:
             }
         }
         blocks.clear();
-        blocks.resize(n_cells / rows, (0.0, 0.0, 0.0));
+        blocks.resize(n_blocks, (0.0, 0.0, 0.0));
         for sm in samples.iter() {
             let r = sm.r;
             if !r.is_finite() {
@@ -180,19 +197,80 @@ pub fn range_agreement(gl: &Gray, gr: &Gray, band: &Band, fit: &CylinderFit, p1:
             *b = (b.0 + dl * dr, b.1 + dl * dl, b.2 + dr * dr);
         }
         let (mut sum, mut count) = (0.0, 0usize);
+        // Offsets that leave most samples outside the right image say nothing.
+        let counts = valid * 2 >= samples.len();
         for &(lr, ll, rr) in blocks.iter() {
-            if ll > 0.0 && rr > 0.0 {
-                sum += lr / (ll * rr).sqrt();
+            let c = if counts && ll > 0.0 && rr > 0.0 { lr / (ll * rr).sqrt() } else { f64::NAN };
+            block_corr.push(c);
+            if c.is_finite() {
+                sum += c;
                 count += 1;
             }
         }
-        // Offsets that leave most samples outside the right image say nothing.
-        profile.push(if valid * 2 >= samples.len() && count > 0 { sum / count as f64 } else { f64::NAN });
+        profile.push(if count > 0 { sum / count as f64 } else { f64::NAN });
     }
     out.samples = samples.len() as u32;
     tracing::trace!(reach, ?profile, "range check: photo-consistency by disparity offset");
     summarise(profile, reach as usize, &mut out);
+    if out.peak_offset_px.is_finite() {
+        out.peak_sigma_px = bootstrap_sigma(block_corr, n_blocks, reach as usize, out.peak_offset_px, weights, resampled);
+    }
     out
+}
+
+/// The RMS distance from `peak_offset` of the best offset of [`BOOTSTRAP_DRAWS`] profiles, each
+/// the mean over `n_blocks` blocks drawn with replacement from `block_corr` (offset-major, NaN
+/// where a block says nothing). The draws come from a fixed generator: the same images give the
+/// same figure.
+fn bootstrap_sigma(block_corr: &[f64], n_blocks: usize, centre: usize, peak_offset: f64, weights: &mut Vec<u32>, resampled: &mut Vec<f64>) -> f64 {
+    if n_blocks == 0 {
+        return f64::INFINITY;
+    }
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = move || {
+        // splitmix64
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let mut sq = 0.0;
+    for _ in 0..BOOTSTRAP_DRAWS {
+        weights.clear();
+        weights.resize(n_blocks, 0);
+        for _ in 0..n_blocks {
+            weights[(next() % n_blocks as u64) as usize] += 1;
+        }
+        resampled.clear();
+        resampled.extend(block_corr.chunks_exact(n_blocks).map(|row| {
+            let (mut sum, mut n) = (0.0, 0u32);
+            for (&c, &w) in row.iter().zip(weights.iter()) {
+                if w > 0 && c.is_finite() {
+                    sum += f64::from(w) * c;
+                    n += w;
+                }
+            }
+            if n > 0 { sum / f64::from(n) } else { f64::NAN }
+        }));
+        let Some((offset, _)) = best_offset(resampled, centre) else { return f64::INFINITY };
+        sq += (offset - peak_offset).powi(2);
+    }
+    (sq / BOOTSTRAP_DRAWS as f64).sqrt()
+}
+
+/// The best offset of a profile whose element `centre` is offset 0, to a fraction of a pixel
+/// (a parabola through the best element and its neighbours), and its index and value.
+fn best_offset(profile: &[f64], centre: usize) -> Option<(f64, (usize, f64))> {
+    let (ip, &peak) = profile.iter().enumerate().filter(|(_, v)| v.is_finite()).max_by(|a, b| a.1.total_cmp(b.1))?;
+    let sub = if ip > 0 && ip + 1 < profile.len() && profile[ip - 1].is_finite() && profile[ip + 1].is_finite() {
+        let (a, b, c) = (profile[ip - 1], peak, profile[ip + 1]);
+        let den = a - 2.0 * b + c;
+        if den.abs() > 1e-12 { (0.5 * (a - c) / den).clamp(-0.5, 0.5) } else { 0.0 }
+    } else {
+        0.0
+    };
+    Some((ip as f64 + sub - centre as f64, (ip, peak)))
 }
 
 /// One left sample of the range check: its grey value, where the fitted surface puts it in the
@@ -211,16 +289,9 @@ pub struct Sample {
 /// element `centre` is offset 0.
 fn summarise(profile: &[f64], centre: usize, out: &mut RangeAgreement) {
     (out.peak, out.peak_offset_px, out.second, out.half_width_px) = (0.0, f64::NAN, 0.0, f64::INFINITY);
-    let Some((ip, &peak)) = profile.iter().enumerate().filter(|(_, v)| v.is_finite()).max_by(|a, b| a.1.total_cmp(b.1)) else { return };
+    let Some((offset, (ip, peak))) = best_offset(profile, centre) else { return };
     out.peak = peak;
-    let sub = if ip > 0 && ip + 1 < profile.len() && profile[ip - 1].is_finite() && profile[ip + 1].is_finite() {
-        let (a, b, c) = (profile[ip - 1], peak, profile[ip + 1]);
-        let den = a - 2.0 * b + c;
-        if den.abs() > 1e-12 { (0.5 * (a - c) / den).clamp(-0.5, 0.5) } else { 0.0 }
-    } else {
-        0.0
-    };
-    out.peak_offset_px = ip as f64 + sub - centre as f64;
+    out.peak_offset_px = offset;
     if peak <= 0.0 {
         return;
     }
@@ -284,6 +355,40 @@ mod tests {
         assert_eq!(with_sil(p, f64::INFINITY).failure(4), Some(Failure::AmbiguousRange));
         // A sharp peak at the fit keeps the texture's own σ.
         assert_eq!(with_sil(r, 1.5).range_sigma_px(), r.peak_offset_px.abs());
+    }
+
+    #[test]
+    fn blocks_that_disagree_on_the_best_offset_leave_the_range_open() {
+        // 40 blocks, offsets -20..=20: each block's correlation a bump at its own best offset.
+        let (n, reach) = (40usize, 20i32);
+        let profile_of = |width: f64, scatter: f64| {
+            let mut rng = crate::synth::Rng::new(3);
+            let mut best: Vec<f64> = (0..n).map(|_| scatter * rng.normal()).collect();
+            // Centred: the blocks' mean best offset is the fitted disparity.
+            let centre = best.iter().sum::<f64>() / n as f64;
+            best.iter_mut().for_each(|b| *b -= centre);
+            let mut corr = Vec::new();
+            for o in -reach..=reach {
+                corr.extend(best.iter().map(|b| 0.8 * (-(f64::from(o) - b).powi(2) / (2.0 * width * width)).exp()));
+            }
+            let mean: Vec<f64> = corr.chunks_exact(n).map(|row| row.iter().sum::<f64>() / n as f64).collect();
+            let mut r = RangeAgreement { applies: true, ..Default::default() };
+            summarise(&mean, reach as usize, &mut r);
+            r.peak_sigma_px = bootstrap_sigma(&corr, n, reach as usize, r.peak_offset_px, &mut Vec::new(), &mut Vec::new());
+            r
+        };
+        // Blocks that agree to 0.2 px: the best offset is known to a few hundredths.
+        let sharp = profile_of(1.5, 0.2);
+        assert!(sharp.peak_sigma_px < 0.1, "{sharp:?}");
+        // A broad peak (streaks along the conductor) whose blocks scatter by 6 px: its top sits
+        // at the fit, yet the 40 blocks fix it only to about 6/√40 ≈ 0.95 px.
+        let broad = profile_of(8.0, 6.0);
+        assert!(broad.peak_offset_px.abs() < 0.2 && (0.5..2.0).contains(&broad.peak_sigma_px), "{broad:?}");
+        let checks = Checks { left: ok_sil(), right: ok_sil(), range: broad };
+        assert_eq!(checks.failure(4), None, "one peak: the texture fixes the range, {broad:?}");
+        assert_eq!(checks.range_sigma_px(), broad.peak_sigma_px, "to the blocks' agreement, not the offset of the top");
+        // The same generator gives the same figure.
+        assert_eq!(profile_of(8.0, 6.0).peak_sigma_px, broad.peak_sigma_px);
     }
 
     /// Renders what the rectified pair of [`rig`] sees of the cylinder, textured by `tex(x along
