@@ -46,16 +46,19 @@ pub fn watchdog_timeout() -> Option<Duration> {
 }
 
 /// The allocator's threshold above which a block gets its own mapping (returned to the OS when
-/// freed), pinned to glibc's starting value of 128 KiB.
-pub const MMAP_THRESHOLD_BYTES: i32 = 128 * 1024;
+/// freed), pinned at 32 MiB: the most glibc's dynamic threshold grows to on a 64-bit target
+/// (`DEFAULT_MMAP_THRESHOLD_MAX`), so every image buffer lives in the heap arenas from the start,
+/// as it ends up doing anyway.
+pub const MMAP_THRESHOLD_BYTES: i32 = 32 * 1024 * 1024;
 
 /// Pins glibc's mmap threshold (and with it the trim threshold) so the process's resident memory
 /// stays flat. Left alone, glibc raises the threshold to the size of the largest mapped block
 /// freed so far; each rise moves the image buffers of that size into the heap arenas, so resident
 /// memory steps up at moments that depend on thread timing: the 500-measurement soak grew by
-/// 0.1–1.6 MB between measurement 100 and 500 when another process shared the CPU, and with the
-/// threshold pinned by 0–0.12 MB at about 6 MB less resident memory (`icesight soak` with and
-/// without `MALLOC_MMAP_THRESHOLD_=131072`, two soaks side by side, three times each). An explicit
+/// 0.1–1.6 MB between measurement 100 and 500 when another process shared the CPU (stop 22's CI
+/// failed on it). Pinned at 32 MiB: at most 0.53 MB in twelve such soaks (two side by side, six
+/// times; eleven under 40 kB), at the speed of the default; at glibc's starting 128 KiB, −0.7…+0.2 MB and
+/// about 20 % slower per measurement (every image buffer mapped and faulted in afresh). An explicit
 /// `MALLOC_MMAP_THRESHOLD_` in the environment wins. Returns false where not applied.
 pub fn pin_allocator() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
