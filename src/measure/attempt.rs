@@ -90,12 +90,16 @@ fn planes_of(s: &Silhouette, band: &Band, p: &Matrix3x4<f64>, centre: Point3<f64
     })
 }
 
+/// The tangent planes of the left and the right camera's silhouettes at `range_m`.
+fn camera_planes(sil_l: &Silhouette, sil_r: &Silhouette, (band_l, band_r): &(Band, Band), rect: &Rectifier, range_m: f64) -> ([TangentPlane; 2], [TangentPlane; 2]) {
+    (planes_of(sil_l, band_l, rect.p1(), Point3::origin(), range_m), planes_of(sil_r, band_r, rect.p2(), rect.right_centre_rectified(), range_m))
+}
+
 /// The tangent planes of the attempt's four silhouettes at `range_m` (left a, left b, right a,
 /// right b), `None` for an edge seen at fewer than `min_stations` stations (it did not join the
 /// fit).
 pub(super) fn silhouette_planes(a: &Attempt, rect: &Rectifier, range_m: f64, min_stations: usize) -> [Option<TangentPlane>; 4] {
-    let l = planes_of(&a.sil_l, &a.bands.0, rect.p1(), Point3::origin(), range_m);
-    let r = planes_of(&a.sil_r, &a.bands.1, rect.p2(), rect.right_centre_rectified(), range_m);
+    let (l, r) = camera_planes(&a.sil_l, &a.sil_r, &a.bands, rect, range_m);
     let edges = [&a.sil_l.a, &a.sil_l.b, &a.sil_r.a, &a.sil_r.b];
     let planes = [l[0], l[1], r[0], r[1]];
     std::array::from_fn(|i| (edges[i].points.len() >= min_stations).then_some(planes[i]))
@@ -181,7 +185,7 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
     a.checks = Checks::default();
     (a.extra_verified, a.extra_rejected) = (0, 0);
     let Traced { refined, left_pair } = a.traced.clone()?;
-    let (band_l, band_r, stations) = (a.bands.0, a.bands.1, a.stations);
+    let (bands, stations) = (a.bands, a.stations);
     let enough = |e: &EdgeFit| e.points.len() >= cfg.min_stations;
     let (sil_l, sil_r) = (&a.sil_l, &a.sil_r);
     let t3 = Instant::now();
@@ -198,11 +202,9 @@ pub(super) fn fit(rect: &Rectifier, extra: &[[f64; 4]], cfg: &MeasureConfig, s: 
             }
         }
     }
-    let centre_r = rect.right_centre_rectified();
     let fit_scratch = &mut s.fit;
     let mut solve = |points: &[Point3<f64>], range: f64| {
-        let l = planes_of(sil_l, &band_l, rect.p1(), Point3::origin(), range);
-        let r = planes_of(sil_r, &band_r, rect.p2(), centre_r, range);
+        let (l, r) = camera_planes(sil_l, sil_r, &bands, rect, range);
         let (first, second, second_edges) = if left_pair { (l, r, [&sil_r.a, &sil_r.b]) } else { (r, l, [&sil_l.a, &sil_l.b]) };
         // The first camera's two planes, then those of the second camera's edges seen enough.
         let mut planes = [first[0], first[1], first[0], first[1]];
