@@ -367,3 +367,20 @@ fn a_member_crossing_the_conductor_leaves_the_number_unchanged() {
         assert!((m.diameter_mm - clear.diameter_mm).abs() <= 0.25, "the member moved the number by {:+.2} mm", m.diameter_mm - clear.diameter_mm);
     }
 }
+
+/// A band whose one "silhouette" is a line inside the conductor (the textured windows beyond it
+/// still match at the conductor's range) is widened to where that range ends and traced again:
+/// randomized seeds 103 (an elliptic section before the sky) and 359 (a stranded conductor
+/// before a wall) were `invalid` (`edges_not_found`) until 2026-12-20 and are right now.
+#[test]
+fn a_band_inside_the_conductor_is_widened_to_where_its_range_ends() {
+    for seed in [103, 359] {
+        let cfg = SceneConfig::random(seed, None);
+        let (m, _, scene, _) = run(&cfg);
+        // The section's extent seen across the view (the truth files' diameter).
+        let err = m.diameter_mm - scene.truth.extent_m() * 1000.0;
+        eprintln!("seed {seed}: {:.2} ± {:.2} mm {:?} (error {err:+.2})", m.diameter_mm, m.diameter_sigma_mm, m.quality);
+        assert_ne!(m.quality, Quality::Invalid, "seed {seed}: {m:?}");
+        assert!(err.abs() <= 1.0f64.max(3.0 * m.diameter_sigma_mm), "seed {seed}: {err:+.2} mm");
+    }
+}

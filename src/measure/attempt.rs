@@ -2,11 +2,11 @@
 //! written into a reused slot.
 
 use super::cylinder::{self, CylinderFit, FitFailure, FitScratch, TangentPlane};
-use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette};
-use super::locate::{Band, Gray, MAX_HYPOTHESES};
+use super::edges::{find_edges, EdgeFit, EdgeParams, EdgeScratch, Silhouette, MIN_OUTER_SEPARATION_PX};
+use super::locate::{Band, Gray, Line, MAX_HYPOTHESES};
 use super::run::{edge_floor_px, MeasureConfig};
 use super::surface;
-use super::texture::{correlate, outside_agreement, RectMatch, TextureParams, TextureScratch};
+use super::texture::{conductor_extent, correlate, outside_agreement, RectMatch, TextureParams, TextureScratch, OUTSIDE_HALF};
 use super::verify::{self, Checks, Failure, RangeAgreement, RangeParams, VerifyScratch};
 use super::workspace::Timings;
 use super::{Measurement, Reason};
@@ -138,13 +138,16 @@ pub(super) fn trace(gl: &Gray, gr: &Gray, bands: ((usize, Band), (usize, Band)),
     a.failure = None;
     a.checks = Checks::default();
     a.bands = (bands.0 .1, bands.1 .1);
-    a.traced = trace_inner(gl, gr, bands, rect, cfg, s, a, times);
+    a.traced = trace_inner(gl, gr, bands, rect, cfg, s, a, times, None);
 }
 
 #[allow(clippy::too_many_arguments)]
-fn trace_inner(gl: &Gray, gr: &Gray, ((il, band_l), (ir, band_r)): ((usize, Band), (usize, Band)), rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings) -> Result<Traced, Measurement> {
+fn trace_inner(gl: &Gray, gr: &Gray, ((il, band_l), (ir, band_r)): ((usize, Band), (usize, Band)), rect: &Rectifier, cfg: &MeasureConfig, s: &mut Scratch, a: &mut Attempt, times: &mut Timings, widened: Option<f64>) -> Result<Traced, Measurement> {
     let t1 = Instant::now();
-    let ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
+    let mut ep = EdgeParams { station_step_px: cfg.station_step_px, ..EdgeParams::default() };
+    if let Some(search_px) = widened {
+        ep.search_px = search_px;
+    }
     let edges_failed = |stations: usize| Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) };
     if !s.edges_of(0, il, gl, &band_l, &ep, &mut a.sil_l) || !s.edges_of(1, ir, gr, &band_r, &ep, &mut a.sil_r) {
         times.edges_ms += ms(t1);
@@ -170,10 +173,49 @@ fn trace_inner(gl: &Gray, gr: &Gray, ((il, band_l), (ir, band_r)): ((usize, Band
     a.stations = stations;
     tracing::debug!(band_l = ?band_l, outside = ?outside, texture = a.texture.len(), "traced");
     if outside.0 > MAX_OUTSIDE_AGREEMENT || outside.1 > MAX_OUTSIDE_AGREEMENT {
-        // More conductor beyond a "silhouette": this band is only part of the conductor.
-        return Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
+        // More conductor beyond a "silhouette": this band is only part of the conductor. Where
+        // the windows beyond it say where the conductor's range ends, the band is widened to
+        // there in both images (once) and traced again.
+        let partial = Err(Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::EdgesNotFound) });
+        if widened.is_some() {
+            return partial;
+        }
+        let t3 = Instant::now();
+        let max_px = 4.0 * refined.half_width_px;
+        // Each widened edge is searched between MIN_OUTER_SEPARATION_PX outside the old one
+        // (not the line it was) and a window beyond where the windows stopped agreeing.
+        let (lo, mut hi) = (MIN_OUTER_SEPARATION_PX, MIN_OUTER_SEPARATION_PX);
+        let mut grow = [0.0; 2];
+        for (side, share) in [outside.0, outside.1].into_iter().enumerate() {
+            if share > MAX_OUTSIDE_AGREEMENT {
+                match conductor_extent(gl, gr, &refined, rect.is_vertical(), &a.texture, side, max_px, MAX_OUTSIDE_AGREEMENT, &mut s.texture) {
+                    Some(e) => {
+                        hi = f64::max(hi, e + OUTSIDE_HALF as f64 + 1.0);
+                        grow[side] = 1.0;
+                    }
+                    None => {
+                        times.texture_ms += ms(t3);
+                        return partial;
+                    }
+                }
+            }
+        }
+        times.texture_ms += ms(t3);
+        let grow = grow.map(|g| g * 0.5 * (lo + hi));
+        let wide_l = widen(&a.sil_l, &refined.edge_a, grow);
+        let wide_r = widen(&a.sil_r, &refined.edge_a, grow);
+        tracing::debug!(?grow, "band widened to the conductor's range");
+        return trace_inner(gl, gr, ((usize::MAX, wide_l), (usize::MAX, wide_r)), rect, cfg, s, a, times, Some(0.5 * (hi - lo)));
     }
     Ok(Traced { refined, left_pair })
+}
+
+/// The band between a silhouette's two edges (aligned to `reference`, so that edge a lies on
+/// the same side in both images), each moved outward by `grow` (px: a side, b side).
+fn widen(sil: &Silhouette, reference: &Line, grow: [f64; 2]) -> Band {
+    let band = Band::from_edges(sil.a.line.aligned_to(reference), sil.b.line.aligned_to(reference));
+    let (a, b) = (band.edge_a, band.edge_b);
+    Band::from_edges(Line { rho: a.rho - grow[0], ..a }, Line { rho: b.rho + grow[1], ..b })
 }
 
 /// The cylinder of a traced hypothesis from its tangent planes, its texture points and the

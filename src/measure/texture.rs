@@ -270,38 +270,71 @@ fn robust_line(pts: &[(f64, f64)], ds: &mut Vec<f64>, keep: &mut Vec<(f64, f64)>
 /// another range, so few do; beyond a shading boundary taken for a silhouette lies more
 /// conductor, so most do. Disparity along the band is the line fitted to `matches`.
 pub fn outside_agreement(left: &Gray, right: &Gray, band: &Band, vertical: bool, matches: &[RectMatch], scratch: &mut TextureScratch) -> (f64, f64) {
-    let TextureScratch { lw, scores, pts, .. } = scratch;
-    // d = α + β·x (or y when vertical) from the texture matches.
+    let Some(model) = disparity_model(vertical, matches, &mut scratch.pts) else { return (0.0, 0.0) };
+    let near = OUTSIDE_HALF as f64 + 2.5;
+    let mut share = |side| agreement(left, right, band, side, near, vertical, model, scratch).unwrap_or(0.0);
+    (share(0), share(1))
+}
+
+/// How far beyond one silhouette (`side` 0: a, 1: b; px from the edge line) the conductor goes
+/// on: the first distance of a window's centre, 1 px apart from just outside the edge up to
+/// `max_px`, at which no more than `max_share` of the textured windows (half size
+/// [`OUTSIDE_HALF`]: the conductor ends within that of it) match the right image at the conductor's own
+/// disparity (see [`outside_agreement`]). `None` when the windows stop saying anything first
+/// (untextured, or outside the image) or the conductor goes on to `max_px`.
+#[allow(clippy::too_many_arguments)]
+pub fn conductor_extent(left: &Gray, right: &Gray, band: &Band, vertical: bool, matches: &[RectMatch], side: usize, max_px: f64, max_share: f64, scratch: &mut TextureScratch) -> Option<f64> {
+    let model = disparity_model(vertical, matches, &mut scratch.pts)?;
+    let mut o = OUTSIDE_HALF as f64 + 2.5;
+    while o <= max_px {
+        if agreement(left, right, band, side, o, vertical, model, scratch)? <= max_share {
+            return Some(o);
+        }
+        o += 1.0;
+    }
+    None
+}
+
+/// Half size of the windows of [`outside_agreement`] (px).
+pub const OUTSIDE_HALF: i32 = 2;
+
+/// Disparity along the band, d = α + β·x (y when vertical), from the texture matches.
+fn disparity_model(vertical: bool, matches: &[RectMatch], pts: &mut Vec<(f64, f64)>) -> Option<(f64, f64)> {
     pts.clear();
     pts.extend(matches.iter().map(|(m, _)| if vertical { (m[1], m[1] - m[3]) } else { (m[0], m[0] - m[2]) }));
-    let Some((alpha, beta)) = least_squares(pts) else { return (0.0, 0.0) };
-    let h = 2;
+    least_squares(pts)
+}
+
+/// Share of the textured windows `offset_px` beyond edge `side` of `band`, one every 8 px along
+/// it, that match the right image within ±3 px of the disparity `model` (ZNCC ≥ 0.8); `None`
+/// with fewer than 10 textured windows.
+#[allow(clippy::too_many_arguments)]
+fn agreement(left: &Gray, right: &Gray, band: &Band, side: usize, offset_px: f64, vertical: bool, (alpha, beta): (f64, f64), scratch: &mut TextureScratch) -> Option<f64> {
+    let TextureScratch { lw, scores, .. } = scratch;
+    let h = OUTSIDE_HALF;
+    let (edge, dir) = if side == 0 { (&band.edge_a, -1.0) } else { (&band.edge_b, 1.0) };
     let (nx, ny) = band.axis.normal();
     let (tx, ty) = band.axis.direction();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
     let diag = ((left.width.pow(2) + left.height.pow(2)) as f64).sqrt();
-    let mut frac = [0.0; 2];
-    for (side, edge, dir) in [(0, &band.edge_a, -1.0), (1, &band.edge_b, 1.0)] {
-        let (mut agree, mut total) = (0usize, 0usize);
-        let mut s = -diag;
-        while s < diag {
-            let (cx, cy) = (x0 + s * tx, y0 + s * ty);
-            s += 8.0;
-            let off = -edge.distance(cx, cy) + dir * (h as f64 + 2.5);
-            let (x, y) = ((cx + off * nx).round() as i64, (cy + off * ny).round() as i64);
-            if !window(left, x, y, h, lw) || lw.spread() < 4.0 {
-                continue;
-            }
-            let d = alpha + beta * if vertical { y as f64 } else { x as f64 };
-            let (lo, hi) = (d.round() as i64 - 3, d.round() as i64 + 3);
-            total += 1;
-            if search(lw, right, (x, y), lo, hi, vertical, scores).is_some_and(|(_, sc)| sc >= 0.8) {
-                agree += 1;
-            }
+    let (mut agree, mut total) = (0usize, 0usize);
+    let mut s = -diag;
+    while s < diag {
+        let (cx, cy) = (x0 + s * tx, y0 + s * ty);
+        s += 8.0;
+        let off = -edge.distance(cx, cy) + dir * offset_px;
+        let (x, y) = ((cx + off * nx).round() as i64, (cy + off * ny).round() as i64);
+        if !window(left, x, y, h, lw) || lw.spread() < 4.0 {
+            continue;
         }
-        frac[side] = if total >= 10 { agree as f64 / total as f64 } else { 0.0 };
+        let d = alpha + beta * if vertical { y as f64 } else { x as f64 };
+        let (lo, hi) = (d.round() as i64 - 3, d.round() as i64 + 3);
+        total += 1;
+        if search(lw, right, (x, y), lo, hi, vertical, scores).is_some_and(|(_, sc)| sc >= 0.8) {
+            agree += 1;
+        }
     }
-    (frac[0], frac[1])
+    (total >= 10).then(|| agree as f64 / total as f64)
 }
 
 fn least_squares(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
@@ -316,4 +349,59 @@ pub(super) fn line_fit(pts: &[(f64, f64)]) -> (f64, f64) {
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let beta = if sxx > 1e-9 { pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx } else { 0.0 };
     (my - beta * mx, beta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::measure::locate::Line;
+    use std::f64::consts::FRAC_PI_2;
+
+    /// A white-noise texture value for (x, y) in a layer (conductor 1, background 2).
+    fn noise(x: i64, y: i64, layer: u64) -> u8 {
+        let mut z = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ layer.wrapping_mul(0x1656_67B1_9E37_79F9);
+        z = (z ^ (z >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        40 + ((z ^ (z >> 29)) % 170) as u8
+    }
+
+    /// A 200×100 pair: a conductor in rows 30–69 at disparity 12 before a background at 4.
+    fn pair() -> (Vec<u8>, Vec<u8>) {
+        let (w, h) = (200i64, 100i64);
+        let (mut l, mut r) = (vec![0u8; (w * h) as usize], vec![0u8; (w * h) as usize]);
+        for y in 0..h {
+            for x in 0..w {
+                let on = (30..70).contains(&y);
+                let (d, layer) = if on { (12, 1) } else { (4, 2) };
+                l[(y * w + x) as usize] = noise(x, y, layer);
+                r[(y * w + x) as usize] = noise(x + d, y, layer);
+            }
+        }
+        (l, r)
+    }
+
+    fn band(a: f64, b: f64) -> Band {
+        Band::from_edges(Line { theta: FRAC_PI_2, rho: a }, Line { theta: FRAC_PI_2, rho: b })
+    }
+
+    #[test]
+    fn the_conductor_is_followed_beyond_a_line_inside_it_to_where_its_range_ends() {
+        let (l, r) = pair();
+        let (gl, gr) = (Gray { data: &l, width: 200, height: 100 }, Gray { data: &r, width: 200, height: 100 });
+        let matches: Vec<RectMatch> = (0..40).flat_map(|i| (35..50).step_by(5).map(move |y| ([20.0 + 4.0 * i as f64, y as f64, 8.0 + 4.0 * i as f64, y as f64], 0.9))).collect();
+        let mut s = TextureScratch::default();
+        // The true band: nothing of the conductor's range beyond either edge.
+        let (a, b) = outside_agreement(&gl, &gr, &band(30.0, 69.5), false, &matches, &mut s);
+        assert!(a <= 0.5 && b <= 0.5, "{a} {b}");
+        // Edge b placed 15 px inside: the windows beyond it still match at the conductor's range,
+        // up to where it ends.
+        let partial = band(30.0, 54.5);
+        let (a, b) = outside_agreement(&gl, &gr, &partial, false, &matches, &mut s);
+        assert!(a <= 0.5 && b > 0.5, "{a} {b}");
+        let e = conductor_extent(&gl, &gr, &partial, false, &matches, 1, 60.0, 0.5, &mut s).expect("an end");
+        assert!((e - 15.0).abs() <= OUTSIDE_HALF as f64 + 1.0, "the conductor ends {e} px beyond edge b, truly 15");
+        // A flat image says nothing.
+        let flat = vec![128u8; 200 * 100];
+        let gf = Gray { data: &flat, width: 200, height: 100 };
+        assert_eq!(conductor_extent(&gf, &gf, &partial, false, &matches, 1, 60.0, 0.5, &mut s), None);
+    }
 }
