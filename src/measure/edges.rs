@@ -82,7 +82,16 @@ pub struct EdgeScratch {
     ra: Vec<f64>,
     rb: Vec<f64>,
     second: Silhouette,
+    outer: OuterScratch,
+}
+
+/// Buffers of [`outer_step`]: each station's steps, its gradients across the edge, and the
+/// gradient magnitudes beyond the edge of all stations.
+#[derive(Default)]
+struct OuterScratch {
     steps: Vec<StationSteps>,
+    grads: Vec<(f64, [f64; OUTER_SAMPLES])>,
+    mags: Vec<f64>,
 }
 
 /// How an edge is chosen among the gradient extrema of a station's search range.
@@ -90,9 +99,10 @@ pub struct EdgeScratch {
 enum Pick {
     /// The largest gradient.
     Strongest,
-    /// The outermost significant gradient extremum (within [`OUTER_SEARCH_PX`]): used where
-    /// [`outer_step`] found a step all along the line outside the strongest one.
-    Outermost,
+    /// The outermost gradient extremum of at least this magnitude (within [`OUTER_SEARCH_PX`]):
+    /// used where [`outer_step`] found a step all along the line outside the strongest one, with
+    /// the significance it found it at.
+    Outermost(f64),
 }
 
 /// Finds both silhouette edges along the band into `out`: a first pass around the located lines,
@@ -102,21 +112,21 @@ enum Pick {
 /// moved out to that step before the second pass, which then takes each station's outermost
 /// significant step there. On an error `out` holds nothing of use.
 pub fn find_edges(img: &Gray, band: &Band, p: &EdgeParams, scratch: &mut EdgeScratch, out: &mut Silhouette) -> Result<(), MeasureError> {
-    let EdgeScratch { profile, ra, rb, second, steps } = scratch;
+    let EdgeScratch { profile, ra, rb, second, outer } = scratch;
     find_edges_once(img, band, p, [Pick::Strongest; 2], profile, (ra, rb), out)?;
     let mut refined = Band::from_edges(out.a.line, out.b.line.aligned_to(&out.a.line));
     let mut picks = [Pick::Strongest; 2];
-    let shift_a = outer_step(img, &refined, &refined.edge_a, -1.0, p, steps);
-    let shift_b = outer_step(img, &refined, &refined.edge_b, 1.0, p, steps);
+    let shift_a = outer_step(img, &refined, &refined.edge_a, -1.0, p, outer);
+    let shift_b = outer_step(img, &refined, &refined.edge_b, 1.0, p, outer);
     if shift_a.is_some() || shift_b.is_some() {
         let (mut a, mut b) = (refined.edge_a, refined.edge_b);
-        if let Some(l) = shift_a {
+        if let Some((l, g_min)) = shift_a {
             a = l;
-            picks[0] = Pick::Outermost;
+            picks[0] = Pick::Outermost(g_min);
         }
-        if let Some(l) = shift_b {
+        if let Some((l, g_min)) = shift_b {
             b = l;
-            picks[1] = Pick::Outermost;
+            picks[1] = Pick::Outermost(g_min);
         }
         refined = Band::from_edges(a, b);
     }
@@ -145,9 +155,9 @@ pub const OUTER_SEARCH_PX: f64 = 1.0;
 /// `OUTER_SAMPLES − OUTER_INSIDE − 3` px outside. As many as a station's mask holds (see
 /// [`OUTER_DISTANCES`]): where a shading boundary is taken for a silhouette, the true one lies
 /// as far outside it as the unlit part is wide, which no fixed fraction of the band bounds.
-const OUTER_SAMPLES: usize = 38;
+const OUTER_SAMPLES: usize = 54;
 /// Distances of the candidate outer lines from the strongest (0.5 px apart, from 0): up to 1 px
-/// short of the farthest step found (at most 63: one bit each in a station's mask; 63 here).
+/// short of the farthest step found (at most 127: one bit each in a station's mask; 95 here).
 const OUTER_DISTANCES: usize = 2 * (OUTER_SAMPLES - OUTER_INSIDE - 4) + 1;
 /// Tilts of the candidate lines, 0.5 px apart: their distance from the strongest line changes by
 /// up to ±3 px between the middle and either end of the stations. The strongest line, fitted to
@@ -167,25 +177,30 @@ pub(super) type StationSteps = (f64, heapless::Vec<f64, MAX_STEPS>);
 /// stations ([`MIN_LINE_SUPPORT`]) see a step within ±1 px, the outermost such line, when it lies
 /// at least [`MIN_OUTER_SEPARATION_PX`] outside `edge` in the middle of the stations; `None` when
 /// the strongest line is the outermost. `outward` is −1 when the outside of `edge` lies at smaller
-/// offsets along the band's normal, +1 when at larger; `steps` is scratch space.
+/// offsets along the band's normal, +1 when at larger; `s` is scratch space. With the line comes
+/// the gradient a step had to reach to count, for the second pass to take the same steps.
 ///
-/// A step is a local maximum of the gradient's magnitude at least the gradient of a box-filtered
-/// step of `p.min_contrast` (half of it), of either sign: a lit rim or a shaded limb may be
-/// brighter or darker than the background, and the sign may change along the line. A background
-/// texture has steps outside the silhouette too, but not on one line at more stations than a
-/// silhouette (see the body). The search reaches `(OUTER_DISTANCES − 1) / 2` = 31 px out:
-/// a shading boundary may lie well inside the conductor (in generated fog, 9 px inside the lit limb
-/// of a 19 px wide conductor, with the located line on it; on a 44 px conductor of grey ice
-/// before a sky of the same grey, 16 px inside the shaded limb), and only the outside is searched.
-/// The reach was 13 px until the second case (randomized seed 386) measured 57.1 mm `ok` on
-/// 82.3 mm.
-fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams, steps: &mut Vec<StationSteps>) -> Option<Line> {
+/// A step is a local maximum of the gradient's magnitude, of either sign (a lit rim or a shaded
+/// limb may be brighter or darker than the background, and the sign may change along the line),
+/// at least three standard deviations of the gradients beyond the edge (from their median
+/// magnitude) and never less than that of a sharp 2-level step; at most the gradient of a
+/// box-filtered step of `p.min_contrast` (half of it), the fixed level used until 2026-12-20,
+/// which missed the weak limb of ice shaded nearly to a quiet background's own grey
+/// (randomized seed 564: 6.5 mm low, `ok`). A background texture has steps outside the silhouette
+/// too, but not on one line at more stations than a silhouette (see the body). The search reaches
+/// `(OUTER_DISTANCES − 1) / 2` = 47 px out: a shading boundary may lie well inside the conductor
+/// (in generated fog, 9 px inside the lit limb of a 19 px wide conductor, with the located line on
+/// it; on a 44 px conductor of grey ice before a sky of the same grey, 16 px inside the shaded
+/// limb), and only the outside is searched. The reach was 13 px until the second case
+/// (randomized seed 386) measured 57.1 mm `ok` on 82.3 mm, 31 px until 2026-12-20 (seed 361,
+/// 42 mm low: its limb lay beyond that).
+fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams, s: &mut OuterScratch) -> Option<(Line, f64)> {
+    let OuterScratch { steps, grads, mags } = s;
     let (nx, ny) = band.axis.normal();
     let (tx, ty) = band.axis.direction();
     let (x0, y0) = (band.axis.rho * nx, band.axis.rho * ny);
     let diag = ((img.width * img.width + img.height * img.height) as f64).sqrt();
-    let g_min = 0.5 * p.min_contrast;
-    steps.clear();
+    grads.clear();
     let mut s = -diag;
     'station: while s < diag {
         let here = s;
@@ -207,6 +222,22 @@ fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams
         for j in 1..OUTER_SAMPLES - 1 {
             g[j] = (0.5 * (q[j + 1] - q[j - 1])).abs();
         }
+        grads.push((here, g));
+    }
+    // A step must stand out from the gradients beyond the edge: 3σ of them (σ from their median
+    // magnitude, 0.67σ for noise), never below a 2-level step (8-bit images) nor above
+    // `min_contrast`'s (a quiet background shows a weak limb a fixed level would not).
+    mags.clear();
+    mags.extend(grads.iter().flat_map(|(_, g)| g[OUTER_INSIDE + 2..OUTER_SAMPLES - 2].iter().copied()));
+    let g_min = if mags.is_empty() {
+        0.5 * p.min_contrast
+    } else {
+        let k = mags.len() / 2;
+        let median = *mags.select_nth_unstable_by(k, f64::total_cmp).1;
+        (0.5 * p.min_contrast).min((3.0 / 0.6745 * median).max(1.0))
+    };
+    steps.clear();
+    for (here, g) in grads.iter() {
         let mut found = heapless::Vec::new();
         for j in 2..OUTER_SAMPLES - 2 {
             if g[j] >= g_min && g[j] >= g[j - 1] && g[j] >= g[j + 1] {
@@ -216,7 +247,7 @@ fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams
                 let _ = found.push(j as f64 - OUTER_INSIDE as f64 + off.clamp(-0.5, 0.5));
             }
         }
-        steps.push((here, found));
+        steps.push((*here, found));
     }
     let (first, last) = (steps.first()?.0, steps.last()?.0);
     let (mid, half) = (0.5 * (first + last), (0.5 * (last - first)).max(1.0));
@@ -227,13 +258,13 @@ fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams
         let m = 0.5 * (i as f64 - (OUTER_TILTS / 2) as f64);
         for (at, found) in steps.iter() {
             // The distances this station supports, one bit each (a station counts once).
-            let mut seen = 0u64;
+            let mut seen = 0u128;
             for v in found {
                 let w = v - m * (at - mid) / half;
                 let lo = (2.0 * (w - 1.0)).ceil().max(0.0);
                 let hi = (2.0 * (w + 1.0)).floor().min((OUTER_DISTANCES - 1) as f64);
                 if hi >= lo {
-                    seen |= ((1u64 << (hi as u32 + 1)) - 1) & !((1u64 << lo as u32) - 1);
+                    seen |= ((1u128 << (hi as u32 + 1)) - 1) & !((1u128 << lo as u32) - 1);
                 }
             }
             while seen != 0 {
@@ -277,7 +308,7 @@ fn outer_step(img: &Gray, band: &Band, edge: &Line, outward: f64, p: &EdgeParams
     let ((xa, ya), (xb, yb)) = (end(first), end(last));
     let theta = (xb - xa).atan2(-(yb - ya));
     let line = Line { theta, rho: theta.cos() * xa + theta.sin() * ya };
-    Some(line.aligned_to(edge))
+    Some((line.aligned_to(edge), g_min))
 }
 
 /// One pass of [`find_edges`], choosing each edge (a, b) as `picks` says; `profile` and `ratios`
@@ -384,11 +415,11 @@ fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outwar
             }
             best?
         }
-        Pick::Outermost => {
+        Pick::Outermost(g_min) => {
             let (lo, hi) = (k_of(expect - OUTER_SEARCH_PX), k_of(expect + OUTER_SEARCH_PX));
             let significant = |k: isize| -> Option<(f64, isize)> {
                 let g = grad(k)?;
-                (g.abs() >= 0.5 * p.min_contrast && g.abs() >= grad(k - 1)?.abs() && g.abs() >= grad(k + 1)?.abs()).then_some((g, k))
+                (g.abs() >= g_min && g.abs() >= grad(k - 1)?.abs() && g.abs() >= grad(k + 1)?.abs()).then_some((g, k))
             };
             if outward < 0.0 { (lo..=hi).find_map(significant)? } else { (lo..=hi).rev().find_map(significant)? }
         }
@@ -396,11 +427,11 @@ fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outwar
     // Contrast across the edge: the outside and inside levels 2–4 px away.
     let level = |dir: f64| -> Option<f64> { Some((px(k + (2.0 * dir) as isize)? + px(k + (3.0 * dir) as isize)? + px(k + (4.0 * dir) as isize)?) / 3.0) };
     let (out, inn) = (level(outward)?, level(-outward)?);
-    let contrast = match pick {
-        Pick::Strongest => (inn - out).abs(),
-        Pick::Outermost => 2.0 * g0.abs(),
+    let (contrast, least) = match pick {
+        Pick::Strongest => ((inn - out).abs(), p.min_contrast),
+        Pick::Outermost(g_min) => (2.0 * g0.abs(), 2.0 * g_min),
     };
-    if contrast < p.min_contrast {
+    if contrast < least {
         return None;
     }
     let mut found = [0.0; 5];
@@ -471,24 +502,54 @@ mod tests {
     use super::*;
     use std::f64::consts::FRAC_PI_2;
 
+    const SIDE: usize = 240;
+
+    /// A SIDE × SIDE image whose rows follow `level` (each pixel integrates its row's span: a
+    /// one-pixel box blur of the sharp profile), with `noise` grey levels of pixel noise either way.
+    fn rows_image(level: impl Fn(f64) -> f64, noise: u64) -> Vec<u8> {
+        let column: Vec<f64> = (0..SIDE).map(|r| (0..10).map(|k| level(r as f64 - 0.5 + (k as f64 + 0.5) / 10.0)).sum::<f64>() / 10.0).collect();
+        let noise = |i: usize| {
+            // splitmix64's finaliser: no pattern along rows or columns.
+            let mut z = (i as u64).wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) % (2 * noise + 1)) as f64 - noise as f64
+        };
+        (0..SIDE * SIDE).map(|i| (column[i / SIDE] + noise(i)).round() as u8).collect()
+    }
+
+    /// The two silhouette lines (as rows, top first) found from a horizontal band between rows
+    /// `a` and `b`.
+    fn edges_from(data: &[u8], a: f64, b: f64) -> (f64, f64) {
+        let img = Gray { data, width: SIDE, height: SIDE };
+        let line = |rho: f64| Line { theta: FRAC_PI_2, rho };
+        let mut out = Silhouette::default();
+        find_edges(&img, &Band::from_edges(line(a), line(b)), &EdgeParams::default(), &mut EdgeScratch::default(), &mut out).expect("edges");
+        (out.a.line.rho.min(out.b.line.rho), out.a.line.rho.max(out.b.line.rho))
+    }
+
     /// A conductor from row 100 to row 144 on a background of 130: lit (150) down to a shading
     /// boundary at row 128, dark (80) below it. The located band runs from the top silhouette to
     /// the shading boundary, which is the stronger step, 16 px inside the bottom silhouette.
     #[test]
     fn a_shading_boundary_16_px_inside_the_limb_is_moved_out_to_the_silhouette() {
-        let (w, h) = (240usize, 240usize);
-        let level = |y: f64| if !(100.0..144.0).contains(&y) { 130.0 } else if y < 128.0 { 150.0 } else { 80.0 };
-        // Each pixel integrates its row's span (a one-pixel box blur of the sharp profile).
-        let column: Vec<u8> = (0..h).map(|r| ((0..10).map(|k| level(r as f64 - 0.5 + (k as f64 + 0.5) / 10.0)).sum::<f64>() / 10.0).round() as u8).collect();
-        let data: Vec<u8> = (0..h).flat_map(|r| std::iter::repeat(column[r]).take(w)).collect();
-        let img = Gray { data: &data, width: w, height: h };
-        let line = |rho: f64| Line { theta: FRAC_PI_2, rho };
+        let data = rows_image(|y| if !(100.0..144.0).contains(&y) { 130.0 } else if y < 128.0 { 150.0 } else { 80.0 }, 0);
         // Row r's centre is at r; the outline between rows 143 and 144 lies at 143.5.
-        let band = Band::from_edges(line(99.5), line(127.5));
-        let mut out = Silhouette::default();
-        find_edges(&img, &band, &EdgeParams::default(), &mut EdgeScratch::default(), &mut out).expect("edges");
-        let (a, b) = (out.a.line.rho.min(out.b.line.rho), out.a.line.rho.max(out.b.line.rho));
+        let (a, b) = edges_from(&data, 99.5, 127.5);
         assert!((a - 99.5).abs() < 0.5, "top silhouette at {a:.2}");
         assert!((b - 143.5).abs() < 0.5, "bottom silhouette at {b:.2}, the shading boundary at 127.5");
+    }
+
+    /// A 60 px conductor (rows 100–159) on a background of 84 with ±1 level of pixel noise: lit
+    /// (150) down to a shading boundary at row 120, dark (80) below it, so the bottom limb is a
+    /// 4-level step 40 px outside the located band — half `min_contrast` (the fixed level of
+    /// the outer search until 2026-12-20) and beyond the 31 px it reached then.
+    #[test]
+    fn a_weak_limb_on_a_quiet_background_40_px_outside_is_the_silhouette() {
+        let data = rows_image(|y| if !(100.0..160.0).contains(&y) { 84.0 } else if y < 120.0 { 150.0 } else { 80.0 }, 1);
+        // Pixel r spans r ± 0.5: the outline lies at 100 and 160, the shading boundary at 120.
+        let (a, b) = edges_from(&data, 100.0, 120.0);
+        assert!((a - 100.0).abs() < 0.2, "top silhouette at {a:.2}");
+        assert!((b - 160.0).abs() < 0.2, "bottom silhouette at {b:.2}, the shading boundary at 120");
     }
 }
