@@ -180,9 +180,10 @@ fn measure_aim_turned_away_from_the_conductor_finds_none_and_a_bad_aim_exits_2()
 /// range 9 px short; 2026-12-19: `invalid`, `edges_not_found`): the band locator pairs the top
 /// silhouette with the shading line on the pipe's lower half (a 24 px band, rows 38–62 of the
 /// window), and the lower silhouette, broken by the vertical posts in front, is not the band chosen.
-/// Since 2026-12-20 that band is widened to rows 39–70 (the windows below it match at the pipe's
-/// range down to there), but the cylinder fitted to it is 60 mm, 7.7 px inside both silhouettes,
-/// and the verification says `inconsistent`.
+/// Since 2026-12-20 that band is widened (the windows below it match at the pipe's range), but
+/// the windows beyond the widened band still match: `edges_not_found` (with the widening alone,
+/// before that day's outer-step change, a 60 mm cylinder 7.7 px inside both silhouettes, which
+/// the verification called `inconsistent`).
 #[test]
 #[ignore = "issue 14 target not met yet: see the comment"]
 fn middlebury_pipes_pipe_measures_within_2_percent_through_roi() {
