@@ -384,3 +384,20 @@ fn a_band_inside_the_conductor_is_widened_to_where_its_range_ends() {
         assert!(err.abs() <= 1.0f64.max(3.0 * m.diameter_sigma_mm), "seed {seed}: {err:+.2} mm");
     }
 }
+
+/// A line receding in depth: its two silhouettes converge in the image, and the shading boundary
+/// inside need follow neither. At 30° and 40° yaw (side by side rig) the top limb runs at 1.5° to
+/// the line the band was located on; until 2026-12-20 both were `inconsistent` (the outer step
+/// looked for lines within ±3 px of that one's tilt). The vertical rig at these yaws finds no
+/// conductor yet (`conductor_not_found`), which this test does not cover.
+#[test]
+fn a_line_receding_at_30_and_40_degrees_is_measured() {
+    for yaw in [30.0, 40.0] {
+        let cfg = lab(1, |c| c.yaw_deg = yaw);
+        let (m, _, scene, _) = run(&cfg);
+        let err = m.diameter_mm - scene.truth.extent_m() * 1000.0;
+        eprintln!("yaw {yaw}°: {:.2} ± {:.2} mm {:?} (error {err:+.2}), distance {:.3} m", m.diameter_mm, m.diameter_sigma_mm, m.quality, m.distance_m);
+        assert_eq!(m.quality, Quality::Ok, "yaw {yaw}: {m:?}");
+        assert!(err.abs() <= 0.5f64.max(3.0 * m.diameter_sigma_mm), "yaw {yaw}: {err:+.2} mm");
+    }
+}

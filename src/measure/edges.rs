@@ -160,10 +160,12 @@ const OUTER_SAMPLES: usize = 54;
 /// short of the farthest step found (at most 127: one bit each in a station's mask; 95 here).
 const OUTER_DISTANCES: usize = 2 * (OUTER_SAMPLES - OUTER_INSIDE - 4) + 1;
 /// Tilts of the candidate lines, 0.5 px apart: their distance from the strongest line changes by
-/// up to ±3 px between the middle and either end of the stations. The strongest line, fitted to
-/// stations that took sometimes the outer and sometimes the inner step, need not be parallel to
-/// either.
-const OUTER_TILTS: usize = 13;
+/// up to ±12 px between the middle and either end of the stations (±3 px until 2026-12-20). The
+/// strongest line, fitted to stations that took sometimes the outer and sometimes the inner
+/// step, need not be parallel to either; and the two silhouettes of a line receding in depth
+/// converge, while a shading boundary inside need follow neither (a lab line at 30° yaw: the
+/// top limb at 1.5° to the boundary the band was located on, 17 px apart at the frame's ends).
+const OUTER_TILTS: usize = 49;
 /// See [`OUTER_SAMPLES`].
 const OUTER_INSIDE: usize = 3;
 /// Most steps [`outer_step`] keeps per station.
@@ -551,5 +553,30 @@ mod tests {
         let (a, b) = edges_from(&data, 100.0, 120.0);
         assert!((a - 100.0).abs() < 0.2, "top silhouette at {a:.2}");
         assert!((b - 160.0).abs() < 0.2, "bottom silhouette at {b:.2}, the shading boundary at 120");
+    }
+
+    /// A conductor whose top limb runs at 0.03 rad to the shading boundary inside it (perspective
+    /// on a line receding at 30–40°: its two silhouettes converge): background 130, lit 150 from
+    /// the limb y = 80 + 0.03 x down to the boundary at y = 110, dark 80 down to the bottom limb
+    /// at y = 150, 480 px wide. From the band between the boundary and the bottom limb, the limb is
+    /// 30 px out at one end and 15.6 px at the other: ±7.2 px about its middle, beyond the ±3 px
+    /// of tilt the outer search covered until 2026-12-20.
+    #[test]
+    fn a_limb_at_an_angle_to_the_shading_boundary_is_found_along_its_length() {
+        let (w, h) = (480usize, 240usize);
+        let level = |x: f64, y: f64| if y < 80.0 + 0.03 * x || y >= 150.0 { 130.0 } else if y < 110.0 { 150.0 } else { 80.0 };
+        // Each pixel integrates its square (10 × 10 samples).
+        let px = |c: usize, r: usize| (0..100).map(|k| level(c as f64 - 0.5 + ((k % 10) as f64 + 0.5) / 10.0, r as f64 - 0.5 + ((k / 10) as f64 + 0.5) / 10.0)).sum::<f64>() / 100.0;
+        let data: Vec<u8> = (0..w * h).map(|i| px(i % w, i / w).round() as u8).collect();
+        let img = Gray { data: &data, width: w, height: h };
+        let line = |rho: f64| Line { theta: FRAC_PI_2, rho };
+        let mut out = Silhouette::default();
+        find_edges(&img, &Band::from_edges(line(110.0), line(150.0)), &EdgeParams::default(), &mut EdgeScratch::default(), &mut out).expect("edges");
+        let top = if out.a.line.rho < out.b.line.rho { out.a.line } else { out.b.line };
+        let (nx, ny) = top.normal();
+        for x in [10.0, 240.0, 470.0] {
+            let y = (top.rho - nx * x) / ny;
+            assert!((y - (80.0 + 0.03 * x)).abs() < 0.3, "top silhouette at ({x}, {y:.2}), truly {:.2}", 80.0 + 0.03 * x);
+        }
     }
 }
