@@ -185,23 +185,16 @@ fn trace_inner(gl: &Gray, gr: &Gray, ((il, band_l), (ir, band_r)): ((usize, Band
         // Each widened edge is searched between MIN_OUTER_SEPARATION_PX outside the old one
         // (not the line it was) and a window beyond where the windows stopped agreeing.
         let (lo, mut hi) = (MIN_OUTER_SEPARATION_PX, MIN_OUTER_SEPARATION_PX);
-        let mut grow = [0.0; 2];
-        for (side, share) in [outside.0, outside.1].into_iter().enumerate() {
-            if share > MAX_OUTSIDE_AGREEMENT {
-                match conductor_extent(gl, gr, &refined, rect.is_vertical(), &a.texture, side, max_px, MAX_OUTSIDE_AGREEMENT, &mut s.texture) {
-                    Some(e) => {
-                        hi = f64::max(hi, e + OUTSIDE_HALF as f64 + 1.0);
-                        grow[side] = 1.0;
-                    }
-                    None => {
-                        times.texture_ms += ms(t3);
-                        return partial;
-                    }
-                }
-            }
+        let partial_side = [outside.0, outside.1].map(|share| share > MAX_OUTSIDE_AGREEMENT);
+        for side in (0..2).filter(|&side| partial_side[side]) {
+            let Some(e) = conductor_extent(gl, gr, &refined, rect.is_vertical(), &a.texture, side, max_px, MAX_OUTSIDE_AGREEMENT, &mut s.texture) else {
+                times.texture_ms += ms(t3);
+                return partial;
+            };
+            hi = hi.max(e + OUTSIDE_HALF as f64 + 1.0);
         }
         times.texture_ms += ms(t3);
-        let grow = grow.map(|g| g * 0.5 * (lo + hi));
+        let grow = partial_side.map(|p| if p { 0.5 * (lo + hi) } else { 0.0 });
         let wide_l = widen(&a.sil_l, &refined.edge_a, grow);
         let wide_r = widen(&a.sil_r, &refined.edge_a, grow);
         tracing::debug!(?grow, "band widened to the conductor's range");

@@ -504,30 +504,31 @@ mod tests {
     use super::*;
     use std::f64::consts::FRAC_PI_2;
 
-    const SIDE: usize = 240;
-
-    /// A SIDE × SIDE image whose rows follow `level` (each pixel integrates its row's span: a
-    /// one-pixel box blur of the sharp profile), with `noise` grey levels of pixel noise either way.
-    fn rows_image(level: impl Fn(f64) -> f64, noise: u64) -> Vec<u8> {
-        let column: Vec<f64> = (0..SIDE).map(|r| (0..10).map(|k| level(r as f64 - 0.5 + (k as f64 + 0.5) / 10.0)).sum::<f64>() / 10.0).collect();
-        let noise = |i: usize| {
-            // splitmix64's finaliser: no pattern along rows or columns.
-            let mut z = (i as u64).wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) % (2 * noise + 1)) as f64 - noise as f64
-        };
-        (0..SIDE * SIDE).map(|i| (column[i / SIDE] + noise(i)).round() as u8).collect()
+    /// A `w` × `h` image of `level(x, y)`, each pixel the mean over its square (10 × 10 samples),
+    /// with up to `noise` grey levels of pixel noise either way.
+    fn image(w: usize, h: usize, level: impl Fn(f64, f64) -> f64, noise: u64) -> Vec<u8> {
+        let mut rng = crate::synth::Rng::new(1);
+        (0..w * h)
+            .map(|i| {
+                let (c, r) = ((i % w) as f64, (i / w) as f64);
+                let v = (0..100).map(|k| level(c - 0.5 + ((k % 10) as f64 + 0.5) / 10.0, r - 0.5 + ((k / 10) as f64 + 0.5) / 10.0)).sum::<f64>() / 100.0;
+                (v + (rng.next_u64() % (2 * noise + 1)) as f64 - noise as f64).round() as u8
+            })
+            .collect()
     }
 
-    /// The two silhouette lines (as rows, top first) found from a horizontal band between rows
-    /// `a` and `b`.
-    fn edges_from(data: &[u8], a: f64, b: f64) -> (f64, f64) {
-        let img = Gray { data, width: SIDE, height: SIDE };
+    /// The silhouettes found in a `w` wide image from a horizontal band between rows `a` and `b`.
+    fn silhouette(data: &[u8], w: usize, a: f64, b: f64) -> Silhouette {
+        let img = Gray { data, width: w, height: data.len() / w };
         let line = |rho: f64| Line { theta: FRAC_PI_2, rho };
         let mut out = Silhouette::default();
         find_edges(&img, &Band::from_edges(line(a), line(b)), &EdgeParams::default(), &mut EdgeScratch::default(), &mut out).expect("edges");
-        (out.a.line.rho.min(out.b.line.rho), out.a.line.rho.max(out.b.line.rho))
+        out
+    }
+
+    /// The two silhouette lines of a horizontal conductor as rows, top first.
+    fn rows(s: &Silhouette) -> (f64, f64) {
+        (s.a.line.rho.min(s.b.line.rho), s.a.line.rho.max(s.b.line.rho))
     }
 
     /// A conductor from row 100 to row 144 on a background of 130: lit (150) down to a shading
@@ -535,9 +536,9 @@ mod tests {
     /// the shading boundary, which is the stronger step, 16 px inside the bottom silhouette.
     #[test]
     fn a_shading_boundary_16_px_inside_the_limb_is_moved_out_to_the_silhouette() {
-        let data = rows_image(|y| if !(100.0..144.0).contains(&y) { 130.0 } else if y < 128.0 { 150.0 } else { 80.0 }, 0);
+        let data = image(240, 240, |_, y| if !(100.0..144.0).contains(&y) { 130.0 } else if y < 128.0 { 150.0 } else { 80.0 }, 0);
         // Row r's centre is at r; the outline between rows 143 and 144 lies at 143.5.
-        let (a, b) = edges_from(&data, 99.5, 127.5);
+        let (a, b) = rows(&silhouette(&data, 240, 99.5, 127.5));
         assert!((a - 99.5).abs() < 0.5, "top silhouette at {a:.2}");
         assert!((b - 143.5).abs() < 0.5, "bottom silhouette at {b:.2}, the shading boundary at 127.5");
     }
@@ -548,9 +549,9 @@ mod tests {
     /// the outer search until 2026-12-20) and beyond the 31 px it reached then.
     #[test]
     fn a_weak_limb_on_a_quiet_background_40_px_outside_is_the_silhouette() {
-        let data = rows_image(|y| if !(100.0..160.0).contains(&y) { 84.0 } else if y < 120.0 { 150.0 } else { 80.0 }, 1);
+        let data = image(240, 240, |_, y| if !(100.0..160.0).contains(&y) { 84.0 } else if y < 120.0 { 150.0 } else { 80.0 }, 1);
         // Pixel r spans r ± 0.5: the outline lies at 100 and 160, the shading boundary at 120.
-        let (a, b) = edges_from(&data, 100.0, 120.0);
+        let (a, b) = rows(&silhouette(&data, 240, 100.0, 120.0));
         assert!((a - 100.0).abs() < 0.2, "top silhouette at {a:.2}");
         assert!((b - 160.0).abs() < 0.2, "bottom silhouette at {b:.2}, the shading boundary at 120");
     }
@@ -563,16 +564,9 @@ mod tests {
     /// of tilt the outer search covered until 2026-12-20.
     #[test]
     fn a_limb_at_an_angle_to_the_shading_boundary_is_found_along_its_length() {
-        let (w, h) = (480usize, 240usize);
-        let level = |x: f64, y: f64| if y < 80.0 + 0.03 * x || y >= 150.0 { 130.0 } else if y < 110.0 { 150.0 } else { 80.0 };
-        // Each pixel integrates its square (10 × 10 samples).
-        let px = |c: usize, r: usize| (0..100).map(|k| level(c as f64 - 0.5 + ((k % 10) as f64 + 0.5) / 10.0, r as f64 - 0.5 + ((k / 10) as f64 + 0.5) / 10.0)).sum::<f64>() / 100.0;
-        let data: Vec<u8> = (0..w * h).map(|i| px(i % w, i / w).round() as u8).collect();
-        let img = Gray { data: &data, width: w, height: h };
-        let line = |rho: f64| Line { theta: FRAC_PI_2, rho };
-        let mut out = Silhouette::default();
-        find_edges(&img, &Band::from_edges(line(110.0), line(150.0)), &EdgeParams::default(), &mut EdgeScratch::default(), &mut out).expect("edges");
-        let top = if out.a.line.rho < out.b.line.rho { out.a.line } else { out.b.line };
+        let data = image(480, 240, |x, y| if y < 80.0 + 0.03 * x || y >= 150.0 { 130.0 } else if y < 110.0 { 150.0 } else { 80.0 }, 0);
+        let sil = silhouette(&data, 480, 110.0, 150.0);
+        let top = if sil.a.line.rho < sil.b.line.rho { sil.a.line } else { sil.b.line };
         let (nx, ny) = top.normal();
         for x in [10.0, 240.0, 470.0] {
             let y = (top.rho - nx * x) / ny;

@@ -226,21 +226,13 @@ fn bootstrap_sigma(block_corr: &[f64], n_blocks: usize, centre: usize, peak_offs
     if n_blocks == 0 {
         return f64::INFINITY;
     }
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let mut next = move || {
-        // splitmix64
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
+    let mut rng = crate::synth::Rng::new(0);
     let mut sq = 0.0;
     for _ in 0..BOOTSTRAP_DRAWS {
         weights.clear();
         weights.resize(n_blocks, 0);
         for _ in 0..n_blocks {
-            weights[(next() % n_blocks as u64) as usize] += 1;
+            weights[(rng.next_u64() % n_blocks as u64) as usize] += 1;
         }
         resampled.clear();
         resampled.extend(block_corr.chunks_exact(n_blocks).map(|row| {
