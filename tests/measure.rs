@@ -385,6 +385,24 @@ fn a_band_inside_the_conductor_is_widened_to_where_its_range_ends() {
     }
 }
 
+/// One camera's locator finds the conductor and the other's does not: the other image is
+/// searched for a band like the one found (same direction and width), and the checks judge it.
+/// Randomized seeds 9 (the left image's locator finds nothing: trees and snow behind a vertical
+/// rig) and 218 (the right one's: fog and snow before a sky) were `conductor_not_found` until
+/// 2026-12-20 and are right now.
+#[test]
+fn a_conductor_one_camera_alone_locates_is_searched_for_in_the_other() {
+    for seed in [9, 218] {
+        let cfg = SceneConfig::random(seed, None);
+        let (m, d, scene, _) = run(&cfg);
+        let err = m.diameter_mm - scene.truth.extent_m() * 1000.0;
+        eprintln!("seed {seed}: {:.2} ± {:.2} mm {:?} (error {err:+.2})", m.diameter_mm, m.diameter_sigma_mm, m.quality);
+        assert!(d.bands.is_some(), "seed {seed}: no band in both images: {m:?}");
+        assert_ne!(m.quality, Quality::Invalid, "seed {seed}: {m:?}");
+        assert!(err.abs() <= 1.0f64.max(3.0 * m.diameter_sigma_mm), "seed {seed}: {err:+.2} mm");
+    }
+}
+
 /// A line receding in depth: its two silhouettes converge in the image, and the shading boundary
 /// inside need follow neither. At 30° and 40° yaw (side by side rig) the top limb runs at 1.5° to
 /// the line the band was located on; until 2026-12-20 both were `inconsistent` (the outer step

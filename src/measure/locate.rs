@@ -219,6 +219,100 @@ impl Locator {
     }
 }
 
+/// The band in one image of the conductor another image of the same rig shows as `like`, or
+/// `None`: for the other camera's locator found nothing (a faint silhouette in fog that Canny
+/// broke into pieces too short for Hough). Both rectified images see one straight conductor
+/// from nearly one direction and at one range, so its image there runs within
+/// [`BAND_LIKE_TILT_DEG`] of `like`'s axis and is as wide within [`BAND_LIKE_WIDTH`] (and a
+/// pixel): the gradient across that direction, summed along every line of it (1 px apart), has
+/// a significant peak at each silhouette — a faint edge adds up over the whole length, where the
+/// background's steps do not. The pair of peaks at that width with the largest sum wins; each
+/// must stand [`BAND_LIKE_MIN_Z`] robust standard deviations above the profile's own scatter.
+/// Every check downstream judges the band as any located one.
+pub fn band_like(img: &Gray, like: &Band, scratch: &mut LikeScratch) -> Option<Band> {
+    let LikeScratch { profile, mean, values } = scratch;
+    let (w, h) = (img.width, img.height);
+    if w < 3 || h < 3 {
+        return None;
+    }
+    let width = 2.0 * like.half_width_px;
+    let diag = ((w * w + h * h) as f64).sqrt();
+    let mut best: Option<(f64, Band)> = None;
+    let steps = (BAND_LIKE_TILT_DEG / BAND_LIKE_TILT_STEP_DEG).round() as i32;
+    for k in -steps..=steps {
+        let theta = like.axis.theta + (k as f64 * BAND_LIKE_TILT_STEP_DEG).to_radians();
+        let (c, sn) = (theta.cos(), theta.sin());
+        // ρ = x cos θ + y sin θ spans at most ±diag over the image.
+        let bins = 2 * diag.ceil() as usize + 2;
+        profile.clear();
+        profile.resize(bins, (0.0, 0));
+        let at = |x: usize, y: usize| f64::from(img.data[y * w + x]);
+        for y in 1..h - 1 {
+            for x in 1..w - 1 {
+                let g = 0.5 * ((at(x + 1, y) - at(x - 1, y)) * c + (at(x, y + 1) - at(x, y - 1)) * sn);
+                let rho = x as f64 * c + y as f64 * sn;
+                let bin = (rho + diag).floor() as usize;
+                let e = &mut profile[bin];
+                e.0 += g;
+                e.1 += 1;
+            }
+        }
+        // Mean gradient per line, over lines at least a quarter of the longest.
+        let longest = profile.iter().map(|e| e.1).max().unwrap_or(0);
+        mean.clear();
+        mean.extend(profile.iter().map(|&(sum, n)| if n > 0 && 4 * n >= longest { sum / f64::from(n) } else { f64::NAN }));
+        values.clear();
+        values.extend(mean.iter().copied().filter(|v| !v.is_nan()));
+        if values.len() < 8 {
+            continue;
+        }
+        values.sort_by(f64::total_cmp);
+        let median = values[values.len() / 2];
+        for v in values.iter_mut() {
+            *v = (*v - median).abs();
+        }
+        values.sort_by(f64::total_cmp);
+        let sigma = 1.4826 * values[values.len() / 2];
+        if sigma <= 0.0 {
+            continue;
+        }
+        let z = |i: usize| mean.get(i).copied().filter(|v| !v.is_nan()).map(|v| (v - median).abs() / sigma);
+        let (lo, hi) = (((width * (1.0 - BAND_LIKE_WIDTH)) - 1.0).floor().max(3.0) as usize, ((width * (1.0 + BAND_LIKE_WIDTH)) + 1.0).ceil() as usize);
+        for i in 0..mean.len() {
+            let Some(za) = z(i).filter(|&za| za >= BAND_LIKE_MIN_Z) else { continue };
+            for j in i + lo..=(i + hi).min(mean.len().saturating_sub(1)) {
+                let Some(zb) = z(j).filter(|&zb| zb >= BAND_LIKE_MIN_Z) else { continue };
+                if best.map_or(true, |(s, _)| za + zb > s) {
+                    // A bin holds the lines from its ρ to ρ + 1: the edge at its middle.
+                    let line = |b: usize| Line { theta, rho: b as f64 - diag + 0.5 };
+                    best = Some((za + zb, Band::from_edges(line(i), line(j))));
+                }
+            }
+        }
+    }
+    best.map(|(_, b)| b)
+}
+
+/// Buffers of [`band_like`], reused.
+#[derive(Default)]
+pub struct LikeScratch {
+    profile: Vec<(f64, u32)>,
+    mean: Vec<f64>,
+    values: Vec<f64>,
+}
+
+/// How far the other image's axis may turn from the located one in [`band_like`] (degrees),
+/// searched in steps of [`BAND_LIKE_TILT_STEP_DEG`]: the two axes agree within a degree on the
+/// rigs measured (depth varying along the line turns them).
+pub const BAND_LIKE_TILT_DEG: f64 = 1.0;
+/// Step of that search (degrees): over a 1280 px line a quarter degree moves the ends by 2.8 px.
+pub const BAND_LIKE_TILT_STEP_DEG: f64 = 0.25;
+/// Relative difference of the two images' band widths [`band_like`] allows: one range, a
+/// baseline a small fraction of it.
+pub const BAND_LIKE_WIDTH: f64 = 0.1;
+/// Robust standard deviations a silhouette's summed gradient must stand out by in [`band_like`].
+pub const BAND_LIKE_MIN_Z: f64 = 5.0;
+
 /// Largest angle between the two lines of a candidate pair (degrees).
 const PAIR_PARALLEL_DEG: f64 = 1.5;
 
@@ -384,5 +478,47 @@ fn align(a: &Line, b: &Line) -> (f64, f64) {
         (b.theta + std::f64::consts::PI, -b.rho)
     } else {
         (b.theta, b.rho)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opencv::core::{Scalar, CV_8UC1};
+
+    /// 640×480 with pixel noise of σ 6 and, when `contrast` is not 0, a band 20 px wide at rows
+    /// 250–270 tilted by 2°, `contrast` levels darker than the background.
+    fn faint(contrast: f64) -> Mat {
+        opencv::core::set_rng_seed(7).unwrap();
+        let mut img = Mat::new_rows_cols_with_default(480, 640, CV_8UC1, Scalar::all(120.0)).unwrap();
+        let tan = 2f64.to_radians().tan();
+        let pts: Vec<opencv::core::Point> = [(0.0, 250.0), (639.0, 250.0 + 639.0 * tan), (639.0, 270.0 + 639.0 * tan), (0.0, 270.0)].iter().map(|&(x, y): &(f64, f64)| opencv::core::Point::new(x.round() as i32, y.round() as i32)).collect();
+        if contrast != 0.0 {
+            let poly = opencv::core::Vector::<opencv::core::Vector<opencv::core::Point>>::from_iter([opencv::core::Vector::from_iter(pts)]);
+            opencv::imgproc::fill_poly(&mut img, &poly, Scalar::all(120.0 - contrast), opencv::imgproc::LINE_8, 0, opencv::core::Point::new(0, 0)).unwrap();
+        }
+        let mut noise = Mat::new_rows_cols_with_default(480, 640, opencv::core::CV_16SC1, Scalar::all(0.0)).unwrap();
+        opencv::core::randn(&mut noise, &Scalar::all(0.0), &Scalar::all(6.0)).unwrap();
+        let mut out = Mat::default();
+        opencv::core::add(&img, &noise, &mut out, &opencv::core::no_array(), CV_8UC1).unwrap();
+        out
+    }
+
+    #[test]
+    fn a_band_too_faint_for_the_locator_is_found_like_the_other_images_band() {
+        let img = faint(5.0);
+        let mut bands = Hypotheses::new();
+        assert!(matches!(Locator::default().locate(&img, 640, &mut bands), Err(MeasureError::ConductorNotFound)), "{bands:?}");
+        // The other camera's band: the same direction and width, 30 px lower in its image.
+        let theta = std::f64::consts::FRAC_PI_2 + 2f64.to_radians();
+        let line = |y0: f64| Line { theta, rho: y0 * theta.sin() };
+        let like = Band::from_edges(line(280.0), line(300.0));
+        let found = band_like(&Gray::of(&img).unwrap(), &like, &mut LikeScratch::default()).expect("found");
+        // Rows at x = 0 of the found edges: 250 and 270 (the polygon's pixel edges ±0.5).
+        let row = |l: &Line| l.rho / l.theta.sin();
+        let (a, b) = (row(&found.edge_a), row(&found.edge_b));
+        assert!((a - 250.0).abs() <= 1.5 && (b - 270.0).abs() <= 1.5, "{a:.1} .. {b:.1}");
+        // Noise alone gives nothing.
+        assert_eq!(band_like(&Gray::of(&faint(0.0)).unwrap(), &like, &mut LikeScratch::default()), None);
     }
 }

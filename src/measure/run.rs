@@ -167,10 +167,34 @@ fn trace_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cf
     }
     let (mut bands_l, mut bands_r) = (Hypotheses::new(), Hypotheses::new());
     ws.locator.aim = Some(((cfg.axis_angle_deg + 90.0).to_radians(), cfg.axis_tolerance_deg.to_radians()));
-    ws.locator.locate(&ws.grey_l, cfg.locate_width_px, &mut bands_l)?;
-    ws.locator.locate(&ws.grey_r, cfg.locate_width_px, &mut bands_r)?;
-    details.timings.locate_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let missed = |r: Result<(), MeasureError>| match r {
+        Ok(()) => Ok(false),
+        Err(MeasureError::ConductorNotFound) => Ok(true),
+        Err(e) => Err(e),
+    };
+    let missed_l = missed(ws.locator.locate(&ws.grey_l, cfg.locate_width_px, &mut bands_l))?;
+    let missed_r = missed(ws.locator.locate(&ws.grey_r, cfg.locate_width_px, &mut bands_r))?;
     let (gl, gr) = (Gray::of(&ws.grey_l)?, Gray::of(&ws.grey_r)?);
+    // Where one camera's locator found the conductor and the other's did not, the other image is
+    // searched for a band like each one found (see `locate::band_like`).
+    let (from, into, img) = match (missed_l, missed_r) {
+        (true, true) => return Err(MeasureError::ConductorNotFound),
+        (true, false) => (&bands_r, &mut bands_l, &gl),
+        (false, true) => (&bands_l, &mut bands_r, &gr),
+        (false, false) => (&bands_l, &mut bands_r, &gr),
+    };
+    if missed_l || missed_r {
+        for b in from.iter() {
+            if let Some(like) = super::locate::band_like(img, b, &mut ws.like) {
+                // Cannot fail: `into` is empty and `from` holds at most MAX_HYPOTHESES.
+                let _ = into.push(like);
+            }
+        }
+    }
+    details.timings.locate_ms = t0.elapsed().as_secs_f64() * 1e3;
+    if bands_l.is_empty() || bands_r.is_empty() {
+        return Err(MeasureError::ConductorNotFound);
+    }
     // Each locator hypothesis is measured. A band that reaches into the background correlates
     // it and scatters the surface points; a band that covers only part of the conductor (one
     // silhouette and a shading boundary) fits tightly but narrower. So: of the hypotheses whose

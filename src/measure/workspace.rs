@@ -25,6 +25,8 @@ pub struct Workspace {
     pub(super) early: Option<super::Measurement>,
     /// Buffers of the blur-and-shading estimate of the chosen silhouettes.
     pub(super) spread: super::outside::SpreadScratch,
+    /// Buffers of the band search guided by the other image's band.
+    pub(super) like: super::locate::LikeScratch,
 }
 
 /// Stage times of one measurement (ms), summed over the hypotheses measured; a stage not reached
