@@ -227,70 +227,91 @@ impl Locator {
 /// pixel): the gradient across that direction, summed along every line of it (1 px apart), has
 /// a significant peak at each silhouette — a faint edge adds up over the whole length, where the
 /// background's steps do not. The pair of peaks at that width with the largest sum wins; each
-/// must stand [`BAND_LIKE_MIN_Z`] robust standard deviations above the profile's own scatter.
+/// must stand [`BAND_LIKE_MIN_Z`] robust standard deviations above the profile's own scatter
+/// (every line's sum over the square root of its length, so that short lines at the image's
+/// corners have noise's spread, not more).
 /// Every check downstream judges the band as any located one.
 pub fn band_like(img: &Gray, like: &Band, scratch: &mut LikeScratch) -> Option<Band> {
+    let width = 2.0 * like.half_width_px;
+    let widths = (((width * (1.0 - BAND_LIKE_WIDTH)) - 1.0).floor().max(3.0) as usize, ((width * (1.0 + BAND_LIKE_WIDTH)) + 1.0).ceil() as usize);
+    let steps = (BAND_LIKE_TILT_DEG / BAND_LIKE_TILT_STEP_DEG).round() as i32;
+    let mut best: Option<(f64, Band)> = None;
+    for k in -steps..=steps {
+        let theta = like.axis.theta + (k as f64 * BAND_LIKE_TILT_STEP_DEG).to_radians();
+        if let Some((score, band)) = best_pair(img, theta, widths, scratch) {
+            if best.map_or(true, |(s, _)| score > s) {
+                best = Some((score, band));
+            }
+        }
+    }
+    best.map(|(_, b)| b)
+}
+
+/// The pair of lines at normal angle `theta`, `widths` (px, inclusive) apart, whose summed
+/// gradient across them stands out most from the profile's scatter (the sum of their two z
+/// values, each at least [`BAND_LIKE_MIN_Z`] and a local peak within 2 px), with that sum.
+fn best_pair(img: &Gray, theta: f64, widths: (usize, usize), scratch: &mut LikeScratch) -> Option<(f64, Band)> {
     let LikeScratch { profile, mean, values } = scratch;
     let (w, h) = (img.width, img.height);
     if w < 3 || h < 3 {
         return None;
     }
-    let width = 2.0 * like.half_width_px;
     let diag = ((w * w + h * h) as f64).sqrt();
-    let mut best: Option<(f64, Band)> = None;
-    let steps = (BAND_LIKE_TILT_DEG / BAND_LIKE_TILT_STEP_DEG).round() as i32;
-    for k in -steps..=steps {
-        let theta = like.axis.theta + (k as f64 * BAND_LIKE_TILT_STEP_DEG).to_radians();
-        let (c, sn) = (theta.cos(), theta.sin());
-        // ρ = x cos θ + y sin θ spans at most ±diag over the image.
-        let bins = 2 * diag.ceil() as usize + 2;
-        profile.clear();
-        profile.resize(bins, (0.0, 0));
-        let at = |x: usize, y: usize| f64::from(img.data[y * w + x]);
-        for y in 1..h - 1 {
-            for x in 1..w - 1 {
-                let g = 0.5 * ((at(x + 1, y) - at(x - 1, y)) * c + (at(x, y + 1) - at(x, y - 1)) * sn);
-                let rho = x as f64 * c + y as f64 * sn;
-                let bin = (rho + diag).floor() as usize;
-                let e = &mut profile[bin];
-                e.0 += g;
-                e.1 += 1;
-            }
+    let (c, sn) = (theta.cos(), theta.sin());
+    // ρ = x cos θ + y sin θ spans at most ±diag over the image.
+    profile.clear();
+    profile.resize(2 * diag.ceil() as usize + 2, (0.0, 0));
+    let at = |x: usize, y: usize| f64::from(img.data[y * w + x]);
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            let g = 0.5 * ((at(x + 1, y) - at(x - 1, y)) * c + (at(x, y + 1) - at(x, y - 1)) * sn);
+            let rho = x as f64 * c + y as f64 * sn;
+            let e = &mut profile[(rho + diag).floor() as usize];
+            e.0 += g;
+            e.1 += 1;
         }
-        // Mean gradient per line, over lines at least a quarter of the longest.
-        let longest = profile.iter().map(|e| e.1).max().unwrap_or(0);
-        mean.clear();
-        mean.extend(profile.iter().map(|&(sum, n)| if n > 0 && 4 * n >= longest { sum / f64::from(n) } else { f64::NAN }));
-        values.clear();
-        values.extend(mean.iter().copied().filter(|v| !v.is_nan()));
-        if values.len() < 8 {
-            continue;
-        }
-        values.sort_by(f64::total_cmp);
-        let median = values[values.len() / 2];
-        for v in values.iter_mut() {
-            *v = (*v - median).abs();
-        }
-        values.sort_by(f64::total_cmp);
-        let sigma = 1.4826 * values[values.len() / 2];
-        if sigma <= 0.0 {
-            continue;
-        }
-        let z = |i: usize| mean.get(i).copied().filter(|v| !v.is_nan()).map(|v| (v - median).abs() / sigma);
-        let (lo, hi) = (((width * (1.0 - BAND_LIKE_WIDTH)) - 1.0).floor().max(3.0) as usize, ((width * (1.0 + BAND_LIKE_WIDTH)) + 1.0).ceil() as usize);
-        for i in 0..mean.len() {
-            let Some(za) = z(i).filter(|&za| za >= BAND_LIKE_MIN_Z) else { continue };
-            for j in i + lo..=(i + hi).min(mean.len().saturating_sub(1)) {
-                let Some(zb) = z(j).filter(|&zb| zb >= BAND_LIKE_MIN_Z) else { continue };
-                if best.map_or(true, |(s, _)| za + zb > s) {
-                    // A bin holds the lines from its ρ to ρ + 1: the edge at its middle.
-                    let line = |b: usize| Line { theta, rho: b as f64 - diag + 0.5 };
-                    best = Some((za + zb, Band::from_edges(line(i), line(j))));
-                }
+    }
+    // Each line's sum over √n (noise gives every line, long or short, one spread), over lines at
+    // least a quarter of the longest.
+    let longest = profile.iter().map(|e| e.1).max().unwrap_or(0);
+    mean.clear();
+    mean.extend(profile.iter().map(|&(sum, n)| if n > 0 && 4 * n >= longest { sum / f64::from(n).sqrt() } else { f64::NAN }));
+    values.clear();
+    values.extend(mean.iter().copied().filter(|v| !v.is_nan()));
+    if values.len() < 8 {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let median = values[values.len() / 2];
+    for v in values.iter_mut() {
+        *v = (*v - median).abs();
+    }
+    values.sort_by(f64::total_cmp);
+    let sigma = 1.4826 * values[values.len() / 2];
+    if sigma <= 0.0 {
+        return None;
+    }
+    let dev = |i: usize| mean.get(i).copied().filter(|v| !v.is_nan()).map(|v| (v - median).abs() / sigma);
+    // A local peak of the deviation within ±2 bins, at least BAND_LIKE_MIN_Z.
+    let peak = |i: usize| {
+        let z = dev(i)?;
+        let lower = i.saturating_sub(2);
+        (z >= BAND_LIKE_MIN_Z && (lower..=i + 2).all(|k| k == i || dev(k).map_or(true, |o| o <= z))).then_some(z)
+    };
+    let mut best: Option<(f64, usize, usize)> = None;
+    for i in 0..mean.len() {
+        let Some(za) = peak(i) else { continue };
+        for j in i + widths.0..=(i + widths.1).min(mean.len().saturating_sub(1)) {
+            let Some(zb) = peak(j) else { continue };
+            let sc = za + zb;
+            if best.map_or(true, |(s, _, _)| sc > s) {
+                best = Some((sc, i, j));
             }
         }
     }
-    best.map(|(_, b)| b)
+    // A bin holds the lines from its ρ to ρ + 1: the edge at its middle.
+    let line = |b: usize| Line { theta, rho: b as f64 - diag + 0.5 };
+    best.map(|(sc, i, j)| (sc, Band::from_edges(line(i), line(j))))
 }
 
 /// Buffers of [`band_like`], reused.
