@@ -8,6 +8,7 @@
 
 use super::locate::{Band, Gray, Line};
 use super::MeasureError;
+use super::median;
 
 /// Settings of the edge search (px unless named otherwise).
 #[derive(Debug, Clone, Copy)]
@@ -453,14 +454,6 @@ fn edge_in_profile(prof: &[f64], reach: f64, expect: f64, p: &EdgeParams, outwar
     let den = gm - 2.0 * g + gp;
     let off = if den.abs() > 1e-12 { 0.5 * (gm - gp) / den } else { 0.0 };
     Some((offset(k as f64 + off.clamp(-0.5, 0.5)), spread / contrast))
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
 }
 
 /// Total-least-squares line through points, with two rounds of 3σ rejection: (line, RMS

@@ -281,13 +281,11 @@ fn best_pair(img: &Gray, theta: f64, widths: (usize, usize), scratch: &mut LikeS
     if values.len() < 8 {
         return None;
     }
-    values.sort_by(f64::total_cmp);
-    let median = values[values.len() / 2];
+    let median = super::median(values);
     for v in values.iter_mut() {
         *v = (*v - median).abs();
     }
-    values.sort_by(f64::total_cmp);
-    let sigma = 1.4826 * values[values.len() / 2];
+    let sigma = 1.4826 * super::median(values);
     if sigma <= 0.0 {
         return None;
     }

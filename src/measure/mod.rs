@@ -21,6 +21,16 @@ pub use workspace::{Details, Timings, Workspace};
 
 use serde::{Deserialize, Serialize};
 
+/// The upper median of `v`, which it sorts; 0 when empty. (The cylinder fit's own median
+/// averages the middle two.)
+pub(crate) fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
 /// What stops a measurement; each maps to a [`Reason`].
 #[derive(Debug, thiserror::Error)]
 pub enum MeasureError {

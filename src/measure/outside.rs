@@ -12,6 +12,7 @@
 
 use super::edges::EdgeFit;
 use super::locate::{Gray, Line};
+use super::median;
 
 /// Samples per px across the edge.
 const PER_PX: usize = 2;
@@ -99,11 +100,6 @@ impl EdgeSpread {
 pub struct SpreadScratch {
     rows: Vec<[f64; N]>,
     column: Vec<f64>,
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
 }
 
 /// The blur and shading at `edge`; `other` is the conductor's other silhouette (it says which
