@@ -177,19 +177,19 @@ fn trace_inner(ws: &mut Workspace, rect: &Rectifier, left: &Mat, right: &Mat, cf
     let (gl, gr) = (Gray::of(&ws.grey_l)?, Gray::of(&ws.grey_r)?);
     // Where one camera's locator found the conductor and the other's did not, the other image is
     // searched for a band like each one found (see `locate::band_like`).
-    let (from, into, img) = match (missed_l, missed_r) {
-        (true, true) => return Err(MeasureError::ConductorNotFound),
-        (true, false) => (&bands_r, &mut bands_l, &gl),
-        (false, true) => (&bands_l, &mut bands_r, &gr),
-        (false, false) => (&bands_l, &mut bands_r, &gr),
-    };
-    if missed_l || missed_r {
-        for b in from.iter() {
-            if let Some(like) = super::locate::band_like(img, b, &mut ws.like) {
+    let like = |img: &Gray, from: &Hypotheses, into: &mut Hypotheses, scratch: &mut super::locate::LikeScratch| {
+        for b in from {
+            if let Some(like) = super::locate::band_like(img, b, scratch) {
                 // Cannot fail: `into` is empty and `from` holds at most MAX_HYPOTHESES.
                 let _ = into.push(like);
             }
         }
+    };
+    match (missed_l, missed_r) {
+        (true, true) => return Err(MeasureError::ConductorNotFound),
+        (true, false) => like(&gl, &bands_r, &mut bands_l, &mut ws.like),
+        (false, true) => like(&gr, &bands_l, &mut bands_r, &mut ws.like),
+        (false, false) => {}
     }
     details.timings.locate_ms = t0.elapsed().as_secs_f64() * 1e3;
     if bands_l.is_empty() || bands_r.is_empty() {
