@@ -19,7 +19,8 @@
 //! - a **dropout** (camera lost, truth) must show `alarm_level` fault with fault code 1 on its
 //!   frames, `loop_stale` on exactly those of its frames that come more than
 //!   2 × interval + 30 s after the last measured frame (and off again on the first frame after
-//!   it), and the `ice_level` during and after it must equal the one before it.
+//!   it), and the `ice_level` during it, and on the first frame after it unless that frame used
+//!   an answer, must equal the one before it.
 
 use super::event::EventRow;
 
@@ -168,7 +169,9 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
         let before = i.checked_sub(1).map(|j| rows[j].ice_level);
         let kept = match before {
             None => true,
-            Some(b) => rows[i..end].iter().all(|r| r.ice_level == b) && rows.get(end).map_or(true, |r| r.ice_level == b),
+            // The first frame after it may move the level only on an answer it used: the
+            // camera is back and the ice grew (or fell) meanwhile.
+            Some(b) => rows[i..end].iter().all(|r| r.ice_level == b) && rows.get(end).map_or(true, |r| r.ice_level == b || matches!(r.answer_use.as_str(), "used" | "restarted")),
         };
         if shown && kept {
             s.dropouts_ok += 1;
@@ -278,7 +281,12 @@ mod tests {
         early[4].loop_stale = true;
         assert_eq!(score("t", &early).dropouts_ok, 0, "loop_stale only after 2 x interval + 30 s");
         let mut moved = rows.clone();
-        moved[9].ice_level = 0;
+        moved[6].ice_level = 0;
         assert_eq!(score("t", &moved).dropouts_ok, 0, "the level must not change on no data");
+        let mut after = rows.clone();
+        (after[9].ice_level, after[9].answer_use) = (0, "gated".into());
+        assert_eq!(score("t", &after).dropouts_ok, 0, "nor on the first frame back without an answer used");
+        after[9].answer_use = "used".into();
+        assert_eq!(score("t", &after).dropouts_ok, 1, "an answer used on the first frame back may move it");
     }
 }
