@@ -42,6 +42,11 @@ pub struct EdgeSpread {
     /// of it above the shading's own slope. A blurred step is symmetric about its peak (one PSF
     /// on both sides), so this is `blur_px` where the edge is a step.
     pub inner_px: f64,
+    /// How far the outer tenth of the edge's stations lies beyond their median (px), beyond what
+    /// each station's own noise explains: the 90th percentile of the stations' outward offsets
+    /// from the fitted line less their median, with the same of normal noise of the stations'
+    /// own scatter (from neighbouring stations' differences) taken off in quadrature.
+    pub outer_px: f64,
 }
 
 /// How much wider than the outer half the inner half of the gradient may be before the peak is
@@ -61,6 +66,11 @@ pub const MAX_INNER_TO_OUTER: f64 = 1.2;
 /// blurred ones the most and mostly inside; the measured blur of a sharp render is 0.6–0.7 px.
 pub const LIMB_PER_BLUR: f64 = 0.76 / 3.464_101_615_137_754_6;
 
+/// The share of an edge's stations whose outward offset from the fitted line bounds the outer
+/// spread (`EdgeSpread::outer_px`): the 90th percentile, so that a tenth of the stations may be
+/// noise or a step of the background beyond the outline.
+pub const OUTER_QUANTILE: f64 = 0.9;
+
 impl EdgeSpread {
     /// What the edge's position is known to (px) for blur and shading: the shift; where the band
     /// is not resolved, or the step is no larger than what the shading changes across the blur
@@ -78,6 +88,13 @@ impl EdgeSpread {
     /// within the outer half, and the term is at least √3 `blur_px`, the farthest a spread of
     /// that second moment reaches when it is even over the distance (a gradient as strong at the
     /// outline as at the peak).
+    ///
+    /// The outline is where the object ends: a station can find its edge inside it (on a limb
+    /// lit or shaded to the background's level, on texture, on a highlight) but not beyond it,
+    /// where there is only background. A line fitted through stations that scatter inwards lies
+    /// inside the outline by about as far as its outer stations lie beyond its median where
+    /// that spread is more than each station's own noise (which the fit averages down), so the
+    /// term is at least that excess (`outer_px`).
     pub fn systematic_px(&self) -> f64 {
         let shading_across_blur = self.slope.abs() * 2.0 * self.blur_px;
         let term = if self.unresolved || self.step.abs() <= shading_across_blur {
@@ -86,7 +103,7 @@ impl EdgeSpread {
         } else {
             self.shift_px.abs()
         };
-        let term = term.max(LIMB_PER_BLUR * self.blur_px);
+        let term = term.max(LIMB_PER_BLUR * self.blur_px).max(self.outer_px);
         if self.inner_px > MAX_INNER_TO_OUTER * self.blur_px {
             term.max(3f64.sqrt() * self.blur_px)
         } else {
@@ -183,7 +200,46 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
     let shift = if step.abs() > 1e-9 { slope * blur * blur / step } else { 0.0 };
     // The inner half, above the shading's slope along the step's sign.
     let inner_px = half(false, (sign * slope).max(0.0)).unwrap_or(0.0);
-    Some(EdgeSpread { blur_px: blur, step, slope, shift_px: shift, unresolved, inner_px })
+    // Every station's outward offset from the fitted line, in the stations' order along it.
+    let offset = |&(px, py): &(f64, f64)| {
+        let out = if other.distance(px + nx, py + ny).abs() > other.distance(px, py).abs() { 1.0 } else { -1.0 };
+        out * edge.line.distance(px, py)
+    };
+    column.clear();
+    column.extend(edge.points.windows(2).map(|w| (offset(&w[1]) - offset(&w[0])).abs()));
+    let noise = station_noise(column);
+    column.clear();
+    column.extend(edge.points.iter().map(offset));
+    let spread = outer_spread(column);
+    let outer_px = (spread * spread - (NOISE_TO_OUTER * noise).powi(2)).max(0.0).sqrt();
+    Some(EdgeSpread { blur_px: blur, step, slope, shift_px: shift, unresolved, inner_px, outer_px })
+}
+
+/// How far the [`OUTER_QUANTILE`] of normal noise lies beyond its median, in its standard
+/// deviations.
+const NOISE_TO_OUTER: f64 = 1.281_551_565_545;
+
+/// How far the [`OUTER_QUANTILE`] of `offsets` lies beyond their median (0 for fewer than 3).
+fn outer_spread(offsets: &mut [f64]) -> f64 {
+    if offsets.len() < 3 {
+        return 0.0;
+    }
+    offsets.sort_by(f64::total_cmp);
+    let at = |f: f64| offsets[((offsets.len() - 1) as f64 * f).round() as usize];
+    (at(OUTER_QUANTILE) - at(0.5)).max(0.0)
+}
+
+/// The standard deviation of one station's own noise from `steps`, the absolute differences of
+/// neighbouring stations' offsets (robustly: their median over 0.6745, over √2). What the edge
+/// found on the object's surface (shading, texture, a limb lit to the background's level) extends
+/// over more than one station step and barely differs from one station to the next; the noise
+/// of each station's own profile does.
+fn station_noise(steps: &mut [f64]) -> f64 {
+    if steps.is_empty() {
+        return 0.0;
+    }
+    steps.sort_by(f64::total_cmp);
+    steps[steps.len() / 2] / 0.674_489_750_196 / std::f64::consts::SQRT_2
 }
 
 #[cfg(test)]
@@ -262,6 +318,37 @@ mod tests {
     }
 
     #[test]
+    fn stations_that_scatter_inwards_bound_the_line_by_their_outer_spread() {
+        // The top outline at row 30; the stations found it there or up to 2 px inside, over
+        // stretches of the line (a limb lit to the background's level on some of its length), so
+        // the line through them lies 1 px inside.
+        let px = band(30.0, 60.0, 200.0, 40.0, 0.0, 0.5, 90);
+        let img = Gray { data: &px, width: 64, height: 90 };
+        let other = edge_at(peak(&px, 60)).line;
+        let edge = |inside: &dyn Fn(usize) -> f64| {
+            let d: Vec<f64> = (0..40).map(inside).collect();
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            let points = d.iter().enumerate().map(|(i, d)| (8.0 + i as f64, 30.0 + d)).collect();
+            (EdgeFit { line: Line { theta: std::f64::consts::FRAC_PI_2, rho: 30.0 + mean }, points, rms_px: 0.0, systematic_px: 0.0 }, mean)
+        };
+        let (e, mean) = edge(&|i| 1.0 - (std::f64::consts::TAU * i as f64 / 20.0).cos());
+        let s = spread(&img, &e, &other, 2, &mut SpreadScratch::default()).unwrap();
+        assert!((0.6..=1.0).contains(&s.outer_px), "{s:?}");
+        // Twice the term covers the line's offset (a sharp step: without the stations' spread
+        // the term would be the limb's alone, a quarter of this).
+        assert!(2.0 * s.systematic_px() >= mean, "{} against the line's {mean} px inside", s.systematic_px());
+        assert!(s.systematic_px() > 3.0 * LIMB_PER_BLUR * s.blur_px, "{s:?}");
+        // Stations scattered as widely, but each on its own (noise the fit averages down): no
+        // outer spread beyond it.
+        let (noisy, _) = edge(&|i| if i % 2 == 0 { 0.0 } else { 1.6 + 0.2 * (i % 3) as f64 });
+        let s = spread(&img, &noisy, &other, 2, &mut SpreadScratch::default()).unwrap();
+        assert!(s.outer_px < 0.15, "{s:?}");
+        // Stations on one line have no outer spread.
+        let tight = spread(&img, &edge_at(peak(&px, 30)), &other, 2, &mut SpreadScratch::default()).unwrap();
+        assert!(tight.outer_px < 1e-9, "{tight:?}");
+    }
+
+    #[test]
     fn a_sharp_flat_band_has_no_shift() {
         let px = band(30.0, 60.0, 200.0, 40.0, 0.0, 0.5, 90);
         let s = spread_near(&px, 60, 30);
@@ -282,7 +369,7 @@ mod tests {
         // icing event's frame 22, left image): the shading rises to within 4 grey levels of the
         // sky at the limb. The first-order shift s·σ²/C is 2.5 px there (it made σ of D 4.8 mm on
         // a number 0.24 mm off); the term stays within 2σ.
-        let s = EdgeSpread { blur_px: 0.683, step: -3.69, slope: 19.78, shift_px: 19.78 * 0.683 * 0.683 / -3.69, unresolved: false, inner_px: 0.683 };
+        let s = EdgeSpread { blur_px: 0.683, step: -3.69, slope: 19.78, shift_px: 19.78 * 0.683 * 0.683 / -3.69, unresolved: false, inner_px: 0.683, outer_px: 0.0 };
         assert!(s.shift_px.abs() > 2.0 * s.blur_px);
         assert!(s.systematic_px() >= s.blur_px && s.systematic_px() <= 2.0 * s.blur_px, "{:.2}", s.systematic_px());
     }
