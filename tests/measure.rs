@@ -389,6 +389,23 @@ fn randomized_seed_measures_right(seed: u64) {
     assert!(err.abs() <= 1.0f64.max(3.0 * m.diameter_sigma_mm), "seed {seed}: {err:+.2} mm");
 }
 
+/// An edge whose stations lie inside the outline over stretches of the line (a limb lit to the
+/// background's level, a stranded conductor's wires): the line through them lies inside the
+/// outline too, and the stations' outer spread beyond their own noise enters σ. Randomized seeds
+/// 165 (lab, stranded before a wall, one edge 0.7 px inside) and 296 (lab, vertical rig, a lit
+/// limb 2–3 grey levels above the wall, one edge 1 px inside) were `ok` with their error outside
+/// 2σ until 2026-12-25 (−1.78 ± 0.81 and −1.44 ± 0.50 mm); now 2σ covers it.
+#[test]
+fn stations_inside_the_outline_widen_sigma_to_cover_the_error() {
+    for seed in [165, 296] {
+        let (m, _, scene, _) = run(&SceneConfig::random(seed, None));
+        let err = m.diameter_mm - scene.truth.extent_m() * 1000.0;
+        eprintln!("seed {seed}: {:.2} ± {:.2} mm {:?} (error {err:+.2})", m.diameter_mm, m.diameter_sigma_mm, m.quality);
+        assert_ne!(m.quality, Quality::Invalid, "seed {seed}: {m:?}");
+        assert!(err.abs() <= 2.0 * m.diameter_sigma_mm, "seed {seed}: {err:+.2} mm against σ {:.2}", m.diameter_sigma_mm);
+    }
+}
+
 /// One camera's locator finds the conductor and the other's does not: the other image is
 /// searched for a band like the one found (same direction and width), and the checks judge it.
 /// Randomized seeds 9 (the left image's locator finds nothing: trees and snow behind a vertical
