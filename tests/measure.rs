@@ -394,7 +394,8 @@ fn randomized_seed_measures_right(seed: u64) {
 /// outline too, and the stations' outer spread beyond their own noise enters σ. Randomized seeds
 /// 165 (lab, stranded before a wall, one edge 0.7 px inside) and 296 (lab, vertical rig, a lit
 /// limb 2–3 grey levels above the wall, one edge 1 px inside) were `ok` with their error outside
-/// 2σ until 2026-12-25 (−1.78 ± 0.81 and −1.44 ± 0.50 mm); now 2σ covers it.
+/// 2σ until 2026-12-25 (165 in memory −1.78 ± 0.81 mm; 296 −1.44 ± 0.50 mm from its stored
+/// render); now 2σ covers it.
 #[test]
 fn stations_inside_the_outline_widen_sigma_to_cover_the_error() {
     for seed in [165, 296] {
