@@ -83,6 +83,11 @@ pub fn frame_truth(dir: &Path, bare_mm: f64) -> Option<(Option<f64>, Option<f64>
 }
 
 impl EventRow {
+    /// Whether the alarm used this frame's answer (`used`, or `restarted` the filter with it).
+    pub fn answer_used(&self) -> bool {
+        matches!(self.answer_use.as_str(), "used" | "restarted")
+    }
+
     /// A row from one cycle of the loop.
     pub fn new(frame: u32, pair: &str, time_s: f64, m: &Measurement, a: &AlarmStatus) -> EventRow {
         let valid = m.quality != Quality::Invalid;

@@ -93,7 +93,7 @@ pub fn plot(path: &Path, title: &str, rows: &[EventRow]) -> Result<(), EvalError
         let x = px(r.time_s / 3600.0);
         line(&mut img, Point::new(x, py(t - s)), Point::new(x, py(t + s)), c, 1)?;
         imgproc::circle(&mut img, Point::new(x, py(t)), 3, c, -1, imgproc::LINE_AA, 0)?;
-        if !(r.answer_use == "used" || r.answer_use == "restarted") {
+        if !r.answer_used() {
             let y = py(t);
             line(&mut img, Point::new(x - 5, y - 5), Point::new(x + 5, y + 5), bgr(0.0, 0.0, 160.0), 2)?;
             line(&mut img, Point::new(x - 5, y + 5), Point::new(x + 5, y - 5), bgr(0.0, 0.0, 160.0), 2)?;

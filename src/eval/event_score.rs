@@ -84,7 +84,7 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 /// Scores one event's rows (in frame order).
 pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
     let mut s = EventScore { name: name.to_string(), frames: rows.len(), ..EventScore::default() };
-    s.used = rows.iter().filter(|r| r.answer_use == "used" || r.answer_use == "restarted").count();
+    s.used = rows.iter().filter(|r| r.answer_used()).count();
     let truth: Vec<Option<f64>> = rows.iter().map(|r| r.truth_t_mm).collect();
     // False alarms.
     let mut since_high = usize::MAX / 2;
@@ -171,7 +171,7 @@ pub fn score(name: &str, rows: &[EventRow]) -> EventScore {
             None => true,
             // The first frame after it may move the level only on an answer it used: the
             // camera is back and the ice grew (or fell) meanwhile.
-            Some(b) => rows[i..end].iter().all(|r| r.ice_level == b) && rows.get(end).map_or(true, |r| r.ice_level == b || matches!(r.answer_use.as_str(), "used" | "restarted")),
+            Some(b) => rows[i..end].iter().all(|r| r.ice_level == b) && rows.get(end).map_or(true, |r| r.ice_level == b || r.answer_used()),
         };
         if shown && kept {
             s.dropouts_ok += 1;

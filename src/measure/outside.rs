@@ -128,9 +128,11 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
     let (tx, ty) = edge.line.direction();
     let SpreadScratch { rows, column } = scratch;
     rows.clear();
+    // +1 where the edge's normal points away from the other silhouette (outward), else −1.
+    let outward = |px: f64, py: f64| if other.distance(px + nx, py + ny).abs() > other.distance(px, py).abs() { 1.0 } else { -1.0 };
     let mut half_width = 0.0;
     'station: for &(px, py) in &edge.points {
-        let out = if other.distance(px + nx, py + ny).abs() > other.distance(px, py).abs() { 1.0 } else { -1.0 };
+        let out = outward(px, py);
         let mut row = [0.0; N];
         for (i, v) in row.iter_mut().enumerate() {
             let o = out * (i as f64 - AT as f64) / PER_PX as f64;
@@ -201,10 +203,7 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
     // The inner half, above the shading's slope along the step's sign.
     let inner_px = half(false, (sign * slope).max(0.0)).unwrap_or(0.0);
     // Every station's outward offset from the fitted line, in the stations' order along it.
-    let offset = |&(px, py): &(f64, f64)| {
-        let out = if other.distance(px + nx, py + ny).abs() > other.distance(px, py).abs() { 1.0 } else { -1.0 };
-        out * edge.line.distance(px, py)
-    };
+    let offset = |&(px, py): &(f64, f64)| outward(px, py) * edge.line.distance(px, py);
     column.clear();
     column.extend(edge.points.windows(2).map(|w| (offset(&w[1]) - offset(&w[0])).abs()));
     let noise = station_noise(column);
@@ -230,16 +229,12 @@ fn outer_spread(offsets: &mut [f64]) -> f64 {
 }
 
 /// The standard deviation of one station's own noise from `steps`, the absolute differences of
-/// neighbouring stations' offsets (robustly: their median over 0.6745, over √2). What the edge
+/// neighbouring stations' offsets (robustly: their median over 0.6745, over √2; 0 for none). What the edge
 /// found on the object's surface (shading, texture, a limb lit to the background's level) extends
 /// over more than one station step and barely differs from one station to the next; the noise
 /// of each station's own profile does.
 fn station_noise(steps: &mut [f64]) -> f64 {
-    if steps.is_empty() {
-        return 0.0;
-    }
-    steps.sort_by(f64::total_cmp);
-    steps[steps.len() / 2] / 0.674_489_750_196 / std::f64::consts::SQRT_2
+    median(steps) / 0.674_489_750_196 / std::f64::consts::SQRT_2
 }
 
 #[cfg(test)]
