@@ -42,6 +42,10 @@ pub struct Look {
     pub jpeg_quality: u8,
     /// Brightness of the fog (0–1).
     pub fog_level: f64,
+    /// Clear glaze (0: opaque ice, as before; 1: clear): the share of the light through the ice
+    /// that passes unscattered, showing the bare conductor inside (magnified: a concentric shell
+    /// of index n shows a core of radius r as n·r) and, beside it, the background refracted.
+    pub glaze_clarity: f64,
 }
 
 impl Look {
@@ -71,6 +75,7 @@ impl Default for Look {
             gamma: 1.0,
             jpeg_quality: 0,
             fog_level: 0.88,
+            glaze_clarity: 0.0,
         }
     }
 }

@@ -23,6 +23,12 @@ pub const MIN_DISPARITY_PX: f64 = 25.0;
 /// Share of scenes with one camera above the other.
 pub const VERTICAL_SHARE: f64 = 0.4;
 
+/// Share of iced scenes (with room for the bare conductor inside) under clear glaze.
+pub const GLAZE_SHARE: f64 = 0.2;
+
+/// Narrowest ice shell that clear glaze is drawn on (m): the 28.1 mm conductor and 2 mm of ice.
+pub const MIN_GLAZE_DIAMETER_M: f64 = 0.032;
+
 /// Index drawn with the given weights.
 fn pick(rng: &mut Rng, weights: &[f64]) -> usize {
     let total: f64 = weights.iter().sum();
@@ -192,6 +198,14 @@ impl SceneConfig {
         };
         lk.fog_level = rng.range(0.6, 0.95);
         c.snow_flakes = if chance(&mut rng, 0.2) { rng.range(20.0, 150.0) as u32 } else { 0 };
+
+        // Clear glaze over the bare conductor, on an ice shell with room for it: drawn from a
+        // stream of its own, so that every other parameter of a seed stays what it was.
+        let mut glaze = Rng::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x0C1E_A2B1);
+        let narrowest = c.diameter_m * if c.shape.section == SectionKind::Ellipse { c.shape.ellipse_ratio } else { 1.0 };
+        if c.shape.section != SectionKind::Stranded && narrowest >= MIN_GLAZE_DIAMETER_M && chance(&mut glaze, GLAZE_SHARE) {
+            c.look.glaze_clarity = glaze.range(0.6, 1.0);
+        }
         c
     }
 }
@@ -224,6 +238,9 @@ pub fn describe(c: &SceneConfig) -> String {
     }
     if c.ice_texture_contrast < 0.04 {
         parts.push("smooth".into());
+    }
+    if lk.glaze_clarity > 0.0 {
+        parts.push(format!("clear glaze {:.2}", lk.glaze_clarity));
     }
     if c.fog_density > 0.0 {
         parts.push(format!("fog {:.3}", c.fog_density));

@@ -2,7 +2,7 @@
 
 use super::config::SceneConfig;
 use super::texture::{fractal3, Rng};
-use super::body::Part;
+use super::body::{self, Part};
 use super::truth::{Background, Eye, Hit, Truth};
 use nalgebra::{Point3, Vector3};
 
@@ -13,6 +13,7 @@ fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) ->
     let look = &cfg.look;
     let light = Vector3::from(cfg.light_dir).normalize();
     // Today's scenes take the original path (same floating-point operations, same pixels).
+    let mut on_body = true;
     let (hit, normal) = if truth.is_plain() {
         let hit = truth.trace_ray(o, d);
         let n = match hit {
@@ -24,6 +25,7 @@ fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) ->
         match truth.hit_foreground(o, d) {
             Some(h) => {
                 let p = o + d * h.t;
+                on_body = h.part == Part::Body;
                 (if h.part == Part::Occluder { Hit::Occluder(p) } else { Hit::Conductor(p) }, Some(h.normal))
             }
             None => (truth.background_hit(o, d), None),
@@ -43,7 +45,9 @@ fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) ->
                 v += look.specular * n.dot(&h).max(0.0).powf(look.shininess);
             }
             let tint = look.body_tint;
-            ([v * tint[0], v * tint[1], v * tint[2]], (p - o).norm(), 1.0)
+            let opaque = [v * tint[0], v * tint[1], v * tint[2]];
+            let rgb = if look.glaze_clarity > 0.0 && on_body { glaze(cfg, truth, d, &p, &normal.unwrap_or_else(|| truth.normal(&p)), opaque) } else { opaque };
+            (rgb, (p - o).norm(), 1.0)
         }
         Hit::Occluder(p) => {
             let n = normal.unwrap_or_else(|| Vector3::new(0.0, 0.0, -1.0));
@@ -52,6 +56,22 @@ fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) ->
             let v = look.occluder_albedo * lambert * tex;
             ([v * 0.97, v, v * 1.02], (p - o).norm(), 0.0)
         }
+        other => background_rgb(cfg, other, o),
+    };
+    if cfg.fog_density <= 0.0 {
+        return (rgb, cov);
+    }
+    let keep = (-cfg.fog_density * depth).exp();
+    let fog = look.fog_level;
+    ([rgb[0] * keep + fog * (1.0 - keep), rgb[1] * keep + fog * (1.0 - keep), rgb[2] * keep + fog * (1.0 - keep)], cov)
+}
+
+/// Linear RGB and depth of what a ray that missed the foreground sees (`hit` from
+/// [`Truth::background_hit`]); `o` is the ray's origin.
+fn background_rgb(cfg: &SceneConfig, hit: Hit, o: &Point3<f64>) -> ([f64; 3], f64, f64) {
+    let seed = cfg.seed;
+    let look = &cfg.look;
+    match hit {
         Hit::Wall(p) if cfg.background == Background::Trees => {
             let t = fractal3(seed.wrapping_add(707), [p.x, p.y, 0.0], 9.0, 4, 0.6);
             let v = (0.16 + 0.12 * t).clamp(0.01, 1.0) * (0.5 + cfg.sky_level * 0.5);
@@ -72,13 +92,87 @@ fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) ->
             }
             ([v * 0.97, v * 0.99, v], f64::INFINITY, 0.0)
         }
-    };
-    if cfg.fog_density <= 0.0 {
-        return (rgb, cov);
+        // Not background: shaded by the caller.
+        Hit::Conductor(p) | Hit::Occluder(p) => ([0.0; 3], (p - o).norm(), 0.0),
     }
-    let keep = (-cfg.fog_density * depth).exp();
-    let fog = look.fog_level;
-    ([rgb[0] * keep + fog * (1.0 - keep), rgb[1] * keep + fog * (1.0 - keep), rgb[2] * keep + fog * (1.0 - keep)], cov)
+}
+
+/// Refractive index of ice.
+pub const ICE_INDEX: f64 = 1.31;
+
+/// Diameter of the bare conductor inside clear glaze (m): ACSR Drake, the measurement's default.
+pub const CORE_DIAMETER_M: f64 = 0.0281;
+
+/// Fresnel reflectance of unpolarised light meeting ice from air (or air from ice) at
+/// incidence cosine `cos_i` (Schlick's approximation).
+fn fresnel(cos_i: f64) -> f64 {
+    let r0 = ((ICE_INDEX - 1.0) / (ICE_INDEX + 1.0)).powi(2);
+    r0 + (1.0 - r0) * (1.0 - cos_i.clamp(0.0, 1.0)).powi(5)
+}
+
+/// The direction of `d` refracted at a surface of normal `n` (facing against `d`) with index
+/// ratio `eta` = n_from / n_to; `None` at total internal reflection.
+fn refract(d: &Vector3<f64>, n: &Vector3<f64>, eta: f64) -> Option<Vector3<f64>> {
+    let cos_i = -d.dot(n);
+    let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
+    (k >= 0.0).then(|| (d * eta + n * (eta * cos_i - k.sqrt())).normalize())
+}
+
+/// What a ray meeting clear glaze at `p` (outward normal `n`) sees: the sky or wall mirrored in
+/// its surface (Fresnel) and, through the ice, the bare stranded conductor inside or, refracted
+/// twice, the background behind; `opaque` is the ice's own diffuse shading, mixed in where the
+/// glaze is not clear (`glaze_clarity` < 1: bubbles and frost scatter).
+fn glaze(cfg: &SceneConfig, truth: &Truth, d: &Vector3<f64>, p: &Point3<f64>, n: &Vector3<f64>, opaque: [f64; 3]) -> [f64; 3] {
+    let clarity = cfg.look.glaze_clarity;
+    let cos_i = -d.dot(n);
+    let r = fresnel(cos_i);
+    let mirror = d + n * (2.0 * cos_i);
+    let (reflected, _, _) = background_rgb(cfg, truth.background_hit(p, &mirror), p);
+    let body = truth.body();
+    let core_r = 0.5 * CORE_DIAMETER_M;
+    let mut seen = [0.0; 3];
+    if let Some(mut dir) = refract(d, n, 1.0 / ICE_INDEX) {
+        let mut at = *p;
+        // Inside the ice: the core, or the far side of the shell (a total internal reflection
+        // there sends the ray on inside, twice at most).
+        for _ in 0..3 {
+            if let Some((t, _)) = body::cylinder_interval(&at, &dir, &truth.axis_point, &truth.axis_dir, core_r).filter(|&(t, _)| t > 1e-9) {
+                seen = core_rgb(cfg, truth, &(at + dir * t));
+                break;
+            }
+            let Some((t, out_n)) = body.exit(&at, &dir) else { break };
+            at += dir * t;
+            match refract(&dir, &(-out_n), ICE_INDEX) {
+                Some(out) => {
+                    seen = background_rgb(cfg, truth.background_hit(&at, &out), &at).0;
+                    break;
+                }
+                None => dir = dir - out_n * (2.0 * dir.dot(&out_n)),
+            }
+        }
+    }
+    let mut out = [0.0; 3];
+    for c in 0..3 {
+        out[c] = r * reflected[c] + (1.0 - r) * (clarity * seen[c] + (1.0 - clarity) * opaque[c]);
+    }
+    out
+}
+
+/// A bare stranded conductor's surface at `q` seen through the ice: weathered aluminium,
+/// Lambert-lit (the light's own refraction left out), with the outer layer's helical wires.
+fn core_rgb(cfg: &SceneConfig, truth: &Truth, q: &Point3<f64>) -> [f64; 3] {
+    let a = truth.axis_dir;
+    let (u, v) = body::basis(&a);
+    let w = q - truth.axis_point;
+    let radial = (w - a * w.dot(&a)).normalize();
+    let phi = radial.dot(&v).atan2(radial.dot(&u));
+    let wires = 26.0;
+    let lay = 12.0 * CORE_DIAMETER_M;
+    let strand = 0.75 + 0.25 * (wires * phi - std::f64::consts::TAU * wires * w.dot(&a) / lay).cos();
+    let light = Vector3::from(cfg.light_dir).normalize();
+    let lambert = cfg.ambient + cfg.diffuse * radial.dot(&light).max(0.0);
+    let v = 0.4 * lambert * strand;
+    [v * 0.95, v * 0.97, v]
 }
 
 /// Where the ice texture is looked up: the surface point, stretched along the axis for streaks.
@@ -210,4 +304,38 @@ pub fn to_bgr8(img: &Linear, gain: f64, gamma: f64, noise_sigma: f64, rng: &mut 
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{geometry, Preset};
+
+    /// Clear glaze shows the bare conductor magnified: a ray that passes the axis at 0.8 n·r,
+    /// beyond the core's own radius r, still meets it through the ice, and one at 1.2 n·r (inside
+    /// the ice's outline) sees the sky behind; opaque ice shows its own shading on both.
+    #[test]
+    fn clear_glaze_magnifies_the_core_by_the_index_of_ice() {
+        let mut cfg = SceneConfig::preset(Preset::Lab, 5);
+        (cfg.diameter_m, cfg.yaw_deg, cfg.tilt_deg, cfg.background) = (0.09, 0.0, 0.0, Background::Sky);
+        cfg.look.glaze_clarity = 1.0;
+        let truth = geometry(&cfg).expect("geometry");
+        let a = truth.axis_dir;
+        let view = (truth.axis_point.coords - a * truth.axis_point.coords.dot(&a)).normalize();
+        let across = a.cross(&view).normalize();
+        let ray = |k: f64| (truth.axis_point + across * k - Point3::origin()).normalize();
+        let o = Point3::origin();
+        let (sky, _) = shade(&cfg, &truth, &o, &ray(0.2));
+        let nr = ICE_INDEX * CORE_DIAMETER_M / 2.0;
+        assert!(0.8 * nr > CORE_DIAMETER_M / 2.0 && 1.2 * nr < cfg.diameter_m / 2.0);
+        let grey = |c: [f64; 3]| (c[0] + c[1] + c[2]) / 3.0;
+        let (core, cov) = shade(&cfg, &truth, &o, &ray(0.8 * nr));
+        let (through, cov2) = shade(&cfg, &truth, &o, &ray(1.2 * nr));
+        assert_eq!((cov, cov2), (1.0, 1.0), "both rays meet the ice");
+        assert!(grey(core) < 0.6 * grey(sky), "the core, magnified: {core:?} against the sky {sky:?}");
+        assert!((grey(through) - grey(sky)).abs() < 0.15 * grey(sky), "the sky through the ice: {through:?} against {sky:?}");
+        cfg.look.glaze_clarity = 0.0;
+        let (opaque, _) = shade(&cfg, &truth, &o, &ray(1.2 * nr));
+        assert!((grey(opaque) - grey(through)).abs() > 1e-3, "opaque ice is shaded, not seen through");
+    }
 }

@@ -345,6 +345,8 @@ impl EventSpec {
         let d_lo = super::random::MIN_DISPARITY_PX.min(0.35 * span);
         c.baseline_m = r.baseline_m.clamp(d_lo * z / f, (0.35 * span * z / f).max(d_lo * z / f));
         c.blur_sigma = r.blur_sigma * px;
+        // Opaque ice: an event starts on the bare line, which clear glaze would show as it is.
+        c.look.glaze_clarity = 0.0;
         c.wall_z_m = z + (r.wall_z_m - r.distance_m);
         // A circular shell (the profile's thickness is the truth); the drawn member in front and
         // the trees stay, the member at the same place relative to the view.
