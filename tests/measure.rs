@@ -435,3 +435,19 @@ fn a_line_receding_at_30_and_40_degrees_is_measured() {
         assert!(err.abs() <= 0.5f64.max(3.0 * m.diameter_sigma_mm), "yaw {yaw}: {err:+.2} mm");
     }
 }
+
+/// A second outline all along one silhouette, in both images at one distance from it
+/// (`src/measure/verify/outline.rs`): the object goes on beyond the line measured, so there is no
+/// number. Randomized seed 573 (field, vertical rig: one silhouette on a specular highlight's
+/// boundary 11 px inside a smooth limb 16 grey levels from the wall) was −13.19 ± 1.27 mm
+/// `degraded` until 2026-12-25, past the alarm's gate; seed 544 (lab, vertical rig, clear glaze
+/// before the sky since the generator draws it: the bare conductor seen magnified through the ice,
+/// the ice's own outline a few grey levels) −17.41 ± 0.91 mm `ok`.
+#[test]
+fn a_second_outline_beyond_a_silhouette_withholds_the_number() {
+    for seed in [573, 544] {
+        let (m, d, scene, _) = run(&SceneConfig::random(seed, None));
+        eprintln!("seed {seed}: {:?} {:?} {:.2} mm (truth {:.2}), beyond {:?}", m.quality, m.reason, m.diameter_mm, scene.truth.extent_m() * 1000.0, d.checks.map(|c| c.beyond));
+        assert_eq!((m.quality, m.reason), (Quality::Invalid, Reason::OutlineBeyond), "seed {seed}: {m:?}");
+    }
+}

@@ -107,6 +107,10 @@ pub enum Reason {
     /// plateau, a second peak, or its best match elsewhere (a conductor parallel to the baseline
     /// with streaky or smooth ice, repeated texture).
     AmbiguousRange,
+    /// A second outline runs beyond one silhouette all along it, in both images at one distance:
+    /// the object goes on beyond the line measured (clear ice, the bare conductor seen through
+    /// it; a limb lit or shaded to the background's level outside a shading boundary).
+    OutlineBeyond,
 }
 
 impl Reason {
@@ -125,6 +129,7 @@ impl Reason {
             Reason::CalibrationInvalid => 9,
             Reason::Inconsistent => 10,
             Reason::AmbiguousRange => 11,
+            Reason::OutlineBeyond => 12,
         }
     }
 }

@@ -278,12 +278,27 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
     // Systematic edge terms (px) of both cameras' two edges, as a diameter at the fitted range;
     // no edge is trusted to better than EDGE_FLOOR_PX, nor better than blur and shading allow.
     let (sil_l, sil_r) = (&chosen.sil_l, &chosen.sil_r);
+    // Beyond each edge, a second outline is looked for from past its own blur's reach (3σ of it
+    // and 2 px more): see `verify::outline`.
+    let (spread_s, outline_s) = (&mut ws.spread, &mut ws.outline);
     let mut sys = |img: &Gray, e: &super::edges::EdgeFit, other: &super::edges::EdgeFit| {
-        let spread = super::outside::spread(img, e, &other.line, EdgeParams::default().along_half_px, &mut ws.spread);
+        let spread = super::outside::spread(img, e, &other.line, EdgeParams::default().along_half_px, spread_s);
         tracing::debug!(spread = ?spread, texture_px = e.systematic_px, "edge spread");
-        edge_floor_px(e).max(spread.map_or(f64::INFINITY, |s| s.systematic_px()))
+        let blur = spread.map_or(1.0, |s| s.blur_px);
+        let beyond = super::verify::outline_beyond(img, &e.line, &other.line, 3.0 * blur + 2.0, outline_s);
+        tracing::debug!(?beyond, blur, "outline beyond");
+        (edge_floor_px(e).max(spread.map_or(f64::INFINITY, |s| s.systematic_px())), beyond)
     };
-    let edge_sys_px = [sys(&gl, &sil_l.a, &sil_l.b), sys(&gl, &sil_l.b, &sil_l.a), sys(&gr, &sil_r.a, &sil_r.b), sys(&gr, &sil_r.b, &sil_r.a)];
+    let edges = [sys(&gl, &sil_l.a, &sil_l.b), sys(&gl, &sil_l.b, &sil_l.a), sys(&gr, &sil_r.a, &sil_r.b), sys(&gr, &sil_r.b, &sil_r.a)];
+    let (edge_sys_px, beyond) = (edges.map(|e| e.0), edges.map(|e| e.1));
+    if let Some(c) = details.checks.as_mut() {
+        c.beyond = beyond;
+    }
+    if super::verify::second_outline(&beyond) {
+        let m = Measurement { stations_used: stations as u32, ..Measurement::invalid(Reason::OutlineBeyond) };
+        details.keep(chosen);
+        return m;
+    }
     let sys_px = 0.5 * (edge_sys_px[0].hypot(edge_sys_px[1]) + edge_sys_px[2].hypot(edge_sys_px[3]));
     let m_per_px = distance_m / rect.focal_px();
     let misses = super::attempt::silhouette_planes(chosen, rect, distance_m, cfg.min_stations).map(|p| p.map(|p| fit.plane_miss_m(&p)));

@@ -18,7 +18,9 @@ use super::edges::{EdgeFit, Silhouette};
 use super::locate::Line;
 use nalgebra::{Matrix3, Matrix3x4, Point3, Vector3};
 
+mod outline;
 mod range;
+pub use outline::{outline_beyond, second_outline, Beyond, OutlineScratch};
 pub use range::{range_agreement, RangeAgreement, RangeParams, Sample, VerifyScratch, MAX_SECOND_PEAK_SHARE, MIN_PEAK};
 
 /// Smallest share of an edge's stations that must lie on the predicted silhouette.
@@ -51,6 +53,9 @@ pub struct Checks {
     pub right: SilhouetteAgreement,
     /// Photo-consistency of the range.
     pub range: RangeAgreement,
+    /// The most significant line beyond each chosen silhouette (left a, left b, right a, right
+    /// b), `None` where the image ends first; see [`second_outline`].
+    pub beyond: [Option<Beyond>; 4],
 }
 
 /// Why a hypothesis fails verification.
@@ -224,12 +229,12 @@ pub(super) mod tests {
         assert!(g.min_share == 1.0 && g.max_median_px < 0.31, "{g:?}");
         // One edge 6 px off (a band wider in this image than the cylinder allows).
         let bad = Silhouette { a: edge(&pred[0], 0.2, 40), b: edge(&pred[1], 6.0, 40), stations: 40 };
-        let checks = Checks { left: g, right: silhouette_agreement(&bad, &pred, 20), range: RangeAgreement::default() };
+        let checks = Checks { left: g, right: silhouette_agreement(&bad, &pred, 20), range: RangeAgreement::default(), ..Checks::default() };
         assert_eq!(checks.failure(3), Some(Failure::Inconsistent));
         // Both edges on one line.
         let same = Silhouette { a: edge(&pred[0], 0.0, 40), b: edge(&pred[0], 0.5, 40), stations: 40 };
         assert_eq!(silhouette_agreement(&same, &pred, 20).min_share, 0.0);
-        assert_eq!(Checks { left: g, right: g, range: RangeAgreement::default() }.failure(3), None);
+        assert_eq!(Checks { left: g, right: g, range: RangeAgreement::default(), ..Checks::default() }.failure(3), None);
     }
 
     pub(super) fn ok_sil() -> SilhouetteAgreement {

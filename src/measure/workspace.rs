@@ -27,6 +27,8 @@ pub struct Workspace {
     pub(super) spread: super::outside::SpreadScratch,
     /// Buffers of the band search guided by the other image's band.
     pub(super) like: super::locate::LikeScratch,
+    /// Buffers of the search for a second outline beyond the chosen silhouettes.
+    pub(super) outline: super::verify::OutlineScratch,
 }
 
 /// Stage times of one measurement (ms), summed over the hypotheses measured; a stage not reached

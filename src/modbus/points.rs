@@ -36,7 +36,7 @@ pub const FAULT_CODE: Point = p("fault_code", Input, 3, U16, 1.0, "", R, "0 none
 /// Measurement quality.
 pub const QUALITY: Point = p("quality", Input, 4, U16, 1.0, "", R, "quality of the last measurement: 0 ok, 1 degraded, 2 invalid");
 /// Measurement reason code.
-pub const REASON: Point = p("reason", Input, 5, U16, 1.0, "", R, "reason of the last measurement: 0 none, 1 conductor not found, 2 too few matches, 3 edges not found, 4 too dark, 5 calibration mismatch, 6 disparity out of range, 7 high spread, 8 camera fault, 9 calibration invalid, 10 inconsistent (the two images are not of one cylinder), 11 ambiguous range (the images do not fix the distance)");
+pub const REASON: Point = p("reason", Input, 5, U16, 1.0, "", R, "reason of the last measurement: 0 none, 1 conductor not found, 2 too few matches, 3 edges not found, 4 too dark, 5 calibration mismatch, 6 disparity out of range, 7 high spread, 8 camera fault, 9 calibration invalid, 10 inconsistent (the two images are not of one cylinder), 11 ambiguous range (the images do not fix the distance), 12 outline beyond (a second outline beyond a silhouette in both images: clear ice)");
 /// Iced diameter.
 pub const DIAMETER_MM: Point = p("diameter_mm", Input, 6, U16, 0.1, "mm", R, "iced conductor diameter D");
 /// Uncertainty of the iced diameter.

@@ -311,28 +311,28 @@ mod tests {
         summarise(&sharp, 10, &mut r);
         r.applies = true;
         assert!(r.peak_offset_px.abs() < 0.01 && r.half_width_px < 3.0 && r.second < 0.1, "{r:?}");
-        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: r }.failure(4), None);
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: r, ..Checks::default() }.failure(4), None);
         // A plateau: never falls to half.
         let flat: Vec<f64> = (-10..=10).map(|i: i32| 0.8 - 0.01 * (i as f64).abs()).collect();
         let mut p = RangeAgreement { applies: true, ..Default::default() };
         summarise(&flat, 10, &mut p);
-        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: p }.failure(4), Some(Failure::AmbiguousRange));
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: p, ..Checks::default() }.failure(4), Some(Failure::AmbiguousRange));
         // Two peaks of similar height.
         let two: Vec<f64> = (-10..=10).map(|i: i32| 0.9 * (-(i as f64).powi(2) / 2.0).exp() + 0.8 * (-((i - 7) as f64).powi(2) / 2.0).exp()).collect();
         let mut q = RangeAgreement { applies: true, ..Default::default() };
         summarise(&two, 10, &mut q);
-        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: q }.failure(4), Some(Failure::AmbiguousRange), "{q:?}");
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: q, ..Checks::default() }.failure(4), Some(Failure::AmbiguousRange), "{q:?}");
         // The best agreement 5 px away from the fitted disparity.
         let off: Vec<f64> = (-10..=10).map(|i: i32| 0.9 * (-((i - 5) as f64).powi(2) / 2.0).exp()).collect();
         let mut o = RangeAgreement { applies: true, ..Default::default() };
         summarise(&off, 10, &mut o);
-        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: o }.failure(4), Some(Failure::AmbiguousRange));
+        assert_eq!(Checks { left: ok_sil(), right: ok_sil(), range: o, ..Checks::default() }.failure(4), Some(Failure::AmbiguousRange));
         // Where the silhouettes fix the disparity to 1.5 px (a conductor across the epipolar
         // lines), they settle a plateau or a second peak whose best match lies at the fit, and σ
         // is theirs...
         let with_sil = |mut r: RangeAgreement, sigma: f64| {
             r.silhouette_sigma_px = sigma;
-            Checks { left: ok_sil(), right: ok_sil(), range: r }
+            Checks { left: ok_sil(), right: ok_sil(), range: r, ..Checks::default() }
         };
         assert_eq!(with_sil(p, 1.5).failure(4), None);
         assert_eq!(with_sil(p, 1.5).range_sigma_px(), 1.5);
@@ -376,7 +376,7 @@ mod tests {
         // at the fit, yet the 40 blocks fix it only to about 6/√40 ≈ 0.95 px.
         let broad = profile_of(8.0, 6.0);
         assert!(broad.peak_offset_px.abs() < 0.2 && (0.5..2.0).contains(&broad.peak_sigma_px), "{broad:?}");
-        let checks = Checks { left: ok_sil(), right: ok_sil(), range: broad };
+        let checks = Checks { left: ok_sil(), right: ok_sil(), range: broad, ..Checks::default() };
         assert_eq!(checks.failure(4), None, "one peak: the texture fixes the range, {broad:?}");
         assert_eq!(checks.range_sigma_px(), broad.peak_sigma_px, "to the blocks' agreement, not the offset of the top");
         // The same generator gives the same figure.
@@ -435,7 +435,7 @@ mod tests {
     #[test]
     fn the_images_fix_the_range_of_textured_ice_and_not_of_streaks() {
         let truth = CylinderFit { axis_point: Point3::new(0.0, 0.0, 1.0), axis_dir: Vector3::x(), radius_m: 0.02, radius_sigma_m: 0.0, distance_sigma_m: 0.0, points_used: 0, point_sigma_m: 0.0 };
-        let checks = |r: RangeAgreement| Checks { left: ok_sil(), right: ok_sil(), range: r };
+        let checks = |r: RangeAgreement| Checks { left: ok_sil(), right: ok_sil(), range: r, ..Checks::default() };
         // Textured ice, the true range: one sharp peak at the fitted disparity.
         let good = check_range(&truth, &truth, &speckle);
         assert!(good.peak > 0.5 && good.peak_offset_px.abs() < 0.5, "{good:?}");
