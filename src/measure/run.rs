@@ -289,7 +289,9 @@ fn finish_inner(ws: &mut Workspace, rect: &Rectifier, extra: &[[f64; 4]], cfg: &
         tracing::debug!(?beyond, blur, "outline beyond");
         (edge_floor_px(e).max(spread.map_or(f64::INFINITY, |s| s.systematic_px())), beyond)
     };
+    let t_edges = Instant::now();
     let edges = [sys(&gl, &sil_l.a, &sil_l.b), sys(&gl, &sil_l.b, &sil_l.a), sys(&gr, &sil_r.a, &sil_r.b), sys(&gr, &sil_r.b, &sil_r.a)];
+    details.timings.verify_ms += t_edges.elapsed().as_secs_f64() * 1e3;
     let (edge_sys_px, beyond) = (edges.map(|e| e.0), edges.map(|e| e.1));
     if let Some(c) = details.checks.as_mut() {
         c.beyond = beyond;

@@ -66,8 +66,18 @@ pub fn second_outline(beyond: &[Option<Beyond>; 4]) -> bool {
 #[derive(Default)]
 pub struct OutlineScratch {
     grads: Vec<(f64, [f64; REACH_PX + 1])>,
+    locals: Vec<[f64; LOCALS]>,
+    sums: Vec<f64>,
+    counts: Vec<u32>,
+    shifts: Vec<[i64; 2 * TILTS as usize + 1]>,
     vals: Vec<f64>,
 }
+
+/// Half-pixel distances at which each station's local gradient is kept.
+const LOCALS: usize = 2 * (REACH_PX - 2 * LOCAL_PX as usize - 1);
+
+/// Candidates the blocks' means single out for the blocks' medians to judge.
+const CANDIDATES: usize = 4;
 
 /// The most significant line parallel to `edge` (within the tilts) from `start_px` to
 /// [`REACH_PX`] beyond it, on the side away from `other` (the band's other silhouette); `None`
@@ -109,62 +119,101 @@ pub fn outline_beyond(img: &Gray, edge: &Line, other: &Line, start_px: f64, s: &
     }
     let (first, last) = (grads[0].0, grads[n - 1].0);
     let (mid, half) = (0.5 * (first + last), (0.5 * (last - first)).max(1.0));
-    let gradient_at = |g: &[f64; REACH_PX + 1], d: f64| -> Option<f64> {
-        let i = d.floor();
-        if i < 1.0 || i + 1.0 > REACH_PX as f64 {
-            return None;
-        }
-        let (i, f) = (i as usize, d - i);
-        Some(g[i] * (1.0 - f) + g[i + 1] * f)
-    };
-    let mut best: Option<Beyond> = None;
+    // Each station's gradient less its neighbours' LOCAL_PX to either side, every half pixel
+    // from LOCAL_PX + 1 on (index k: distance LOCAL_PX + 1 + k/2).
+    let locals = &mut s.locals;
+    locals.clear();
+    for (_, g) in grads.iter() {
+        let at = |d: f64| {
+            let (i, f) = (d.floor() as usize, d - d.floor());
+            g[i] * (1.0 - f) + g[(i + 1).min(REACH_PX)] * f
+        };
+        locals.push(std::array::from_fn(|k| {
+            let d = LOCAL_PX + 1.0 + 0.5 * k as f64;
+            at(d) - 0.5 * (at(d - LOCAL_PX) + at(d + LOCAL_PX))
+        }));
+    }
+    // The candidates: distance d (every half pixel from `start_px` past the neighbours' reach)
+    // in the middle of the stations, d ± m at the ends. First every candidate by the blocks'
+    // means (a sum per block), then the few that stand out most by the blocks' medians.
     let per_block = n.div_ceil(BLOCKS);
+    let blocks = grads.chunks(per_block).count();
+    // The stations' scatter over all distances, the floor of the first pass's standard error.
     let vals = &mut s.vals;
-    // The candidates' neighbours LOCAL_PX inside them stay beyond `start_px` too.
-    let mut d = start_px.max(1.0) + LOCAL_PX;
-    while d + TILTS as f64 + LOCAL_PX + 1.0 <= REACH_PX as f64 {
-        for m in -TILTS..=TILTS {
-            let mut medians = [0.0; BLOCKS];
-            let mut complete = true;
-            let mut spread = 0.0;
-            for (b, chunk) in grads.chunks(per_block).enumerate().take(BLOCKS) {
-                vals.clear();
-                for (pos, g) in chunk {
-                    let dist = d + m as f64 * (pos - mid) / half;
-                    if let (Some(c), Some(lo), Some(hi)) = (gradient_at(g, dist), gradient_at(g, dist - LOCAL_PX), gradient_at(g, dist + LOCAL_PX)) {
-                        vals.push(c - 0.5 * (lo + hi));
-                    }
-                }
-                if vals.is_empty() {
-                    complete = false;
-                    break;
-                }
-                let med = super::super::median(vals);
-                medians[b] = med;
-                for v in vals.iter_mut() {
-                    *v = (*v - med).abs();
-                }
-                // The stations' own scatter in the block (robust σ), for the standard error's floor.
-                spread += (1.4826 * super::super::median(vals)).powi(2) / BLOCKS as f64;
+    vals.clear();
+    vals.extend(locals.iter().flatten().step_by(7));
+    let med = super::super::median(vals);
+    for v in vals.iter_mut() {
+        *v = (*v - med).abs();
+    }
+    let spread_all = (1.4826 * super::super::median(vals)).powi(2);
+    let k0 = (2.0 * (start_px.max(1.0) - 1.0)).ceil().max(0.0) as i64;
+    // Each station's shift, in half pixels, for every tilt.
+    let shifts = &mut s.shifts;
+    shifts.clear();
+    shifts.extend(grads.iter().map(|(pos, _)| std::array::from_fn(|i| (2.0 * (i as f64 - TILTS as f64) * (pos - mid) / half).round() as i64)));
+    let index = |k: i64, m: i32, j: usize| k + shifts[j][(m + TILTS) as usize];
+    let mut top: [(f64, i64, i32); CANDIDATES] = [(0.0, -1, 0); CANDIDATES];
+    let (sums, counts) = (&mut s.sums, &mut s.counts);
+    for m in -TILTS..=TILTS {
+        // Block sums of every distance at this tilt: each station adds its row, shifted.
+        sums.clear();
+        sums.resize(LOCALS * BLOCKS, 0.0);
+        counts.clear();
+        counts.resize(LOCALS * BLOCKS, 0);
+        for (j, h) in locals.iter().enumerate() {
+            let (shift, b) = (shifts[j][(m + TILTS) as usize], j / per_block);
+            // Distance k reads the station's value at k + shift.
+            let lo = (-shift).clamp(0, LOCALS as i64) as usize;
+            let hi = (LOCALS as i64 - shift).clamp(0, LOCALS as i64) as usize;
+            for k in lo..hi {
+                sums[k * BLOCKS + b] += h[(k as i64 + shift) as usize];
+                counts[k * BLOCKS + b] += 1;
             }
-            if !complete {
+        }
+        for k in k0.max(0) as usize..LOCALS {
+            let (row, cnt) = (&sums[k * BLOCKS..k * BLOCKS + blocks], &counts[k * BLOCKS..k * BLOCKS + blocks]);
+            if cnt.iter().any(|&c| c == 0) {
                 continue;
             }
-            let blocks = grads.chunks(per_block).count().min(BLOCKS);
-            let means = &medians[..blocks];
-            let mean = means.iter().sum::<f64>() / blocks as f64;
-            let var = means.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (blocks - 1) as f64;
-            // The blocks' scatter, never below what the stations' own noise leaves in a mean
-            // of them (a quiet sky's blocks may agree to the grey level's quantisation).
-            let se = (var / blocks as f64).max(1.2533f64.powi(2) * spread / n as f64).sqrt().max(1e-9);
-            let t = mean / se;
-            if best.map_or(true, |b| t.abs() > b.t.abs()) {
-                best = Some(Beyond { t, distance_px: d, stations: n });
+            let means: [f64; BLOCKS] = std::array::from_fn(|b| if b < blocks { row[b] / cnt[b] as f64 } else { 0.0 });
+            let t = t_of(&means[..blocks], spread_all, n);
+            if let Some(worst) = top.iter_mut().min_by(|a, b| a.0.abs().total_cmp(&b.0.abs())).filter(|w| t.abs() > w.0.abs()) {
+                *worst = (t, k as i64, m);
             }
         }
-        d += 0.5;
+    }
+    let mut best: Option<Beyond> = None;
+    for &(_, k, m) in top.iter().filter(|c| c.1 >= 0) {
+        let mut medians = [0.0; BLOCKS];
+        let mut spread = 0.0;
+        for (b, hs) in locals.chunks(per_block).enumerate() {
+            vals.clear();
+            vals.extend(hs.iter().enumerate().filter_map(|(i, h)| usize::try_from(index(k, m, b * per_block + i)).ok().and_then(|i| h.get(i)).copied()));
+            let med = super::super::median(vals);
+            medians[b] = med;
+            for v in vals.iter_mut() {
+                *v = (*v - med).abs();
+            }
+            // The stations' own scatter in the block (robust σ), for the standard error's floor.
+            spread += (1.4826 * super::super::median(vals)).powi(2) / blocks as f64;
+        }
+        let t = t_of(&medians[..blocks], spread, n);
+        if best.map_or(true, |b| t.abs() > b.t.abs()) {
+            best = Some(Beyond { t, distance_px: LOCAL_PX + 1.0 + 0.5 * k as f64, stations: n });
+        }
     }
     best
+}
+
+/// The t statistic of the blocks' values: their mean over its standard error, that never below
+/// what stations of scatter² `spread` leave in a mean of `n` of them (a quiet sky's blocks may
+/// agree to the grey level's quantisation; the medians' error is 1.25 times the means').
+fn t_of(values: &[f64], spread: f64, n: usize) -> f64 {
+    let k = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / k;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1.0);
+    mean / (var / k).max(1.2533f64.powi(2) * spread / n as f64).sqrt().max(1e-9)
 }
 
 #[cfg(test)]
