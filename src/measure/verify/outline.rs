@@ -173,7 +173,7 @@ pub fn outline_beyond(img: &Gray, edge: &Line, other: &Line, start_px: f64, s: &
         }
         for k in k0.max(0) as usize..LOCALS {
             let (row, cnt) = (&sums[k * BLOCKS..k * BLOCKS + blocks], &counts[k * BLOCKS..k * BLOCKS + blocks]);
-            if cnt.iter().any(|&c| c == 0) {
+            if cnt.contains(&0) {
                 continue;
             }
             let means: [f64; BLOCKS] = std::array::from_fn(|b| if b < blocks { row[b] / cnt[b] as f64 } else { 0.0 });
