@@ -142,11 +142,11 @@ pub fn outline_beyond(img: &Gray, edge: &Line, other: &Line, start_px: f64, s: &
     let vals = &mut s.vals;
     vals.clear();
     vals.extend(locals.iter().flatten().step_by(7));
-    let med = super::super::median(vals);
+    let med = median(vals);
     for v in vals.iter_mut() {
         *v = (*v - med).abs();
     }
-    let spread_all = (1.4826 * super::super::median(vals)).powi(2);
+    let spread_all = (1.4826 * median(vals)).powi(2);
     let k0 = (2.0 * (start_px.max(1.0) - 1.0)).ceil().max(0.0) as i64;
     // Each station's shift, in half pixels, for every tilt.
     let shifts = &mut s.shifts;
@@ -190,13 +190,13 @@ pub fn outline_beyond(img: &Gray, edge: &Line, other: &Line, start_px: f64, s: &
         for (b, hs) in locals.chunks(per_block).enumerate() {
             vals.clear();
             vals.extend(hs.iter().enumerate().filter_map(|(i, h)| usize::try_from(index(k, m, b * per_block + i)).ok().and_then(|i| h.get(i)).copied()));
-            let med = super::super::median(vals);
+            let med = median(vals);
             medians[b] = med;
             for v in vals.iter_mut() {
                 *v = (*v - med).abs();
             }
             // The stations' own scatter in the block (robust σ), for the standard error's floor.
-            spread += (1.4826 * super::super::median(vals)).powi(2) / blocks as f64;
+            spread += (1.4826 * median(vals)).powi(2) / blocks as f64;
         }
         let t = t_of(&medians[..blocks], spread, n);
         if best.map_or(true, |b| t.abs() > b.t.abs()) {
@@ -204,6 +204,16 @@ pub fn outline_beyond(img: &Gray, edge: &Line, other: &Line, start_px: f64, s: &
         }
     }
     best
+}
+
+/// The upper median of `v` (reordered), 0 when empty; by selection, which needs no buffer (a
+/// stable sort of a few thousand values would allocate one, and the loop allocates nothing).
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let k = v.len() / 2;
+    *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// The t statistic of the blocks' values: their mean over its standard error, that never below
