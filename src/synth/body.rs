@@ -162,39 +162,26 @@ impl Body<'_> {
     /// outward normal there; `None` for a stranded section or a ray that does not leave.
     pub fn exit(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, Vector3<f64>)> {
         match *self.section {
-            Section::Circle => {
-                let (_, t) = cylinder_interval(o, d, &self.p0, &self.a, self.diameter_m / 2.0)?;
-                let w = (o + d * t) - self.p0;
-                (t > 1e-9).then(|| (t, (w - self.a * w.dot(&self.a)).normalize()))
-            }
-            Section::Ellipse { semi_major_m, semi_minor_m, angle_rad, offset_m } => {
-                let (u, v) = basis(&self.a);
-                let w = o - self.p0;
-                let (c, s) = (angle_rad.cos(), angle_rad.sin());
-                let to_unit = |x: f64, y: f64| Vector2::new((x * c + y * s) / semi_major_m, (-x * s + y * c) / semi_minor_m);
-                let q0 = to_unit(w.dot(&u) - offset_m[0], w.dot(&v) - offset_m[1]);
-                let dq = to_unit(d.dot(&u), d.dot(&v));
-                let qa = dq.dot(&dq);
-                let qb = 2.0 * q0.dot(&dq);
-                let disc = qb * qb - 4.0 * qa * (q0.dot(&q0) - 1.0);
-                if qa < 1e-15 || disc < 0.0 {
-                    return None;
-                }
-                let t = (-qb + disc.sqrt()) / (2.0 * qa);
-                let q = q0 + dq * t;
-                let (gx, gy) = (q.x / semi_major_m, q.y / semi_minor_m);
-                let n = u * (gx * c - gy * s) + v * (gx * s + gy * c);
-                (t > 1e-9).then(|| (t, n.normalize()))
-            }
             Section::Stranded { .. } => None,
+            _ => self.shell_crossing(o, d, true),
         }
     }
 
     /// First hit of a unit ray on the body, with the outward normal.
     pub fn hit(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, Vector3<f64>)> {
         match *self.section {
+            Section::Stranded { .. } => self.hit_stranded(o, d),
+            _ => self.shell_crossing(o, d, false),
+        }
+    }
+
+    /// Where a unit ray crosses a circular or elliptic shell in front of its origin, the nearer
+    /// crossing or (`far`) the farther, with the outward normal; `None` for a stranded section.
+    fn shell_crossing(&self, o: &Point3<f64>, d: &Vector3<f64>, far: bool) -> Option<(f64, Vector3<f64>)> {
+        match *self.section {
             Section::Circle => {
-                let (t, _) = cylinder_interval(o, d, &self.p0, &self.a, self.diameter_m / 2.0)?;
+                let (near, beyond) = cylinder_interval(o, d, &self.p0, &self.a, self.diameter_m / 2.0)?;
+                let t = if far { beyond } else { near };
                 if t <= 1e-9 {
                     return None;
                 }
@@ -218,7 +205,7 @@ impl Body<'_> {
                 if disc < 0.0 {
                     return None;
                 }
-                let t = (-qb - disc.sqrt()) / (2.0 * qa);
+                let t = if far { (-qb + disc.sqrt()) / (2.0 * qa) } else { (-qb - disc.sqrt()) / (2.0 * qa) };
                 if t <= 1e-9 {
                     return None;
                 }
@@ -228,7 +215,7 @@ impl Body<'_> {
                 let n = u * (gx * c - gy * s) + v * (gx * s + gy * c);
                 Some((t, n.normalize()))
             }
-            Section::Stranded { .. } => self.hit_stranded(o, d),
+            Section::Stranded { .. } => None,
         }
     }
 
