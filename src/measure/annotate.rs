@@ -1,5 +1,6 @@
 //! The annotated picture of one measurement: both rectified images side by side, the texture
-//! matches, the fitted silhouettes and axis, and the numbers.
+//! matches, the fitted silhouettes and axis, a second outline beyond a silhouette where one stands
+//! out, and the numbers.
 
 use super::locate::Line;
 use super::{Details, MeasureError, Measurement};
@@ -30,6 +31,17 @@ fn ends(line: &Line, w: i32, h: i32, dx: i32) -> (Point, Point) {
     } else {
         let x = |y: f64| (line.rho - ny * y) / nx;
         (pt(x(0.0), 0.0), pt(x(f64::from(h - 1)), f64::from(h - 1)))
+    }
+}
+
+/// +1 where `edge`'s normal points away from `other`, else −1.
+fn outward(edge: &Line, other: &Line) -> f64 {
+    let (nx, ny) = edge.normal();
+    let (x0, y0) = (edge.rho * nx, edge.rho * ny);
+    if other.distance(x0 + nx, y0 + ny).abs() > other.distance(x0, y0).abs() {
+        1.0
+    } else {
+        -1.0
     }
 }
 
@@ -70,6 +82,19 @@ pub fn side_by_side_at(left: &Mat, right: &Mat, details: &Details, m: &Measureme
             for e in [&sil.a, &sil.b] {
                 let (p, q) = ends(&shift(&e.line), w, h, dx);
                 imgproc::line(&mut img, p, q, red, 1, LINE_AA, 0)?;
+            }
+        }
+    }
+    // A second outline beyond a silhouette (`verify::outline`), where one stands out: magenta,
+    // parallel to its edge at its distance in the middle of the stations.
+    if let (Some((sl, sr)), Some(checks)) = (&details.silhouettes, &details.checks) {
+        let magenta = Scalar::new(230.0, 60.0, 230.0, 0.0);
+        for (i, (sil, dx)) in [(sl, 0), (sl, 0), (sr, w), (sr, w)].into_iter().enumerate() {
+            let (edge, other) = if i % 2 == 0 { (&sil.a, &sil.b) } else { (&sil.b, &sil.a) };
+            if let Some(b) = checks.beyond[i].filter(|b| b.t.abs() >= super::verify::outline::MIN_T) {
+                let line = Line { rho: edge.line.rho + outward(&edge.line, &other.line) * b.distance_px, ..edge.line };
+                let (p, q) = ends(&shift(&line), w, h, dx);
+                imgproc::line(&mut img, p, q, magenta, 1, LINE_AA, 0)?;
             }
         }
     }

@@ -18,7 +18,7 @@ use super::edges::{EdgeFit, Silhouette};
 use super::locate::Line;
 use nalgebra::{Matrix3, Matrix3x4, Point3, Vector3};
 
-mod outline;
+pub(super) mod outline;
 mod range;
 pub use outline::{outline_beyond, second_outline, Beyond, OutlineScratch};
 pub use range::{range_agreement, RangeAgreement, RangeParams, Sample, VerifyScratch, MAX_SECOND_PEAK_SHARE, MIN_PEAK};
