@@ -34,17 +34,6 @@ fn ends(line: &Line, w: i32, h: i32, dx: i32) -> (Point, Point) {
     }
 }
 
-/// +1 where `edge`'s normal points away from `other`, else −1.
-fn outward(edge: &Line, other: &Line) -> f64 {
-    let (nx, ny) = edge.normal();
-    let (x0, y0) = (edge.rho * nx, edge.rho * ny);
-    if other.distance(x0 + nx, y0 + ny).abs() > other.distance(x0, y0).abs() {
-        1.0
-    } else {
-        -1.0
-    }
-}
-
 /// Draws the measurement over the rectified pair; returns the side-by-side picture.
 pub fn side_by_side(left: &Mat, right: &Mat, details: &Details, m: &Measurement) -> Result<Mat, MeasureError> {
     side_by_side_at(left, right, details, m, None)
@@ -92,7 +81,7 @@ pub fn side_by_side_at(left: &Mat, right: &Mat, details: &Details, m: &Measureme
         for (i, (sil, dx)) in [(sl, 0), (sl, 0), (sr, w), (sr, w)].into_iter().enumerate() {
             let (edge, other) = if i % 2 == 0 { (&sil.a, &sil.b) } else { (&sil.b, &sil.a) };
             if let Some(b) = checks.beyond[i].filter(|b| b.t.abs() >= super::verify::outline::MIN_T) {
-                let line = Line { rho: edge.line.rho + outward(&edge.line, &other.line) * b.distance_px, ..edge.line };
+                let line = Line { rho: edge.line.rho + edge.line.outward_from(&other.line) * b.distance_px, ..edge.line };
                 let (p, q) = ends(&shift(&line), w, h, dx);
                 imgproc::line(&mut img, p, q, magenta, 1, LINE_AA, 0)?;
             }

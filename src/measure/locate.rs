@@ -63,6 +63,21 @@ impl Line {
         let (nx, ny) = self.normal();
         nx * x + ny * y - self.rho
     }
+    /// +1 where this line's normal, at (x, y), points away from `other` (outward of a band whose
+    /// other edge `other` is), else −1.
+    pub fn away_from(&self, other: &Line, x: f64, y: f64) -> f64 {
+        let (nx, ny) = self.normal();
+        if other.distance(x + nx, y + ny).abs() > other.distance(x, y).abs() {
+            1.0
+        } else {
+            -1.0
+        }
+    }
+    /// [`Line::away_from`] at the foot of the perpendicular from the origin.
+    pub fn outward_from(&self, other: &Line) -> f64 {
+        let (nx, ny) = self.normal();
+        self.away_from(other, self.rho * nx, self.rho * ny)
+    }
     /// The same line with its normal turned to agree with `other`'s (θ and θ+π are one line).
     pub fn aligned_to(&self, other: &Line) -> Line {
         let (a, b) = (self.normal(), other.normal());

@@ -129,7 +129,7 @@ pub fn spread(img: &Gray, edge: &EdgeFit, other: &Line, along_half_px: i32, scra
     let SpreadScratch { rows, column } = scratch;
     rows.clear();
     // +1 where the edge's normal points away from the other silhouette (outward), else −1.
-    let outward = |px: f64, py: f64| if other.distance(px + nx, py + ny).abs() > other.distance(px, py).abs() { 1.0 } else { -1.0 };
+    let outward = |px: f64, py: f64| edge.line.away_from(other, px, py);
     let mut half_width = 0.0;
     'station: for &(px, py) in &edge.points {
         let out = outward(px, py);

@@ -56,7 +56,10 @@ fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) ->
             let v = look.occluder_albedo * lambert * tex;
             ([v * 0.97, v, v * 1.02], (p - o).norm(), 0.0)
         }
-        other => background_rgb(cfg, other, o),
+        other => {
+            let (rgb, depth) = background_rgb(cfg, other, o);
+            (rgb, depth, 0.0)
+        }
     };
     if cfg.fog_density <= 0.0 {
         return (rgb, cov);
@@ -68,20 +71,20 @@ fn shade(cfg: &SceneConfig, truth: &Truth, o: &Point3<f64>, d: &Vector3<f64>) ->
 
 /// Linear RGB and depth of what a ray that missed the foreground sees (`hit` from
 /// [`Truth::background_hit`]); `o` is the ray's origin.
-fn background_rgb(cfg: &SceneConfig, hit: Hit, o: &Point3<f64>) -> ([f64; 3], f64, f64) {
+fn background_rgb(cfg: &SceneConfig, hit: Hit, o: &Point3<f64>) -> ([f64; 3], f64) {
     let seed = cfg.seed;
     let look = &cfg.look;
     match hit {
         Hit::Wall(p) if cfg.background == Background::Trees => {
             let t = fractal3(seed.wrapping_add(707), [p.x, p.y, 0.0], 9.0, 4, 0.6);
             let v = (0.16 + 0.12 * t).clamp(0.01, 1.0) * (0.5 + cfg.sky_level * 0.5);
-            ([v * 0.55, v, v * 0.4], (p - o).norm(), 0.0)
+            ([v * 0.55, v, v * 0.4], (p - o).norm())
         }
         Hit::Wall(p) => {
             let t = fractal3(seed.wrapping_add(101), [p.x, p.y, 0.0], look.wall_scale_per_m, 7, 0.65);
             let g = fractal3(seed.wrapping_add(202), [p.x, p.y, 0.0], 0.3, 3, 0.5);
             let v = (look.wall_level + look.wall_contrast * t).clamp(0.02, 1.0);
-            ([v * (0.85 + 0.2 * g), v * (1.0 + 0.1 * g), v * 0.8], (p - o).norm(), 0.0)
+            ([v * (0.85 + 0.2 * g), v * (1.0 + 0.1 * g), v * 0.8], (p - o).norm())
         }
         Hit::Sky(d) => {
             let t = fractal3(seed.wrapping_add(303), [d.x * 8.0, d.y * 8.0, d.z * 8.0], 1.0, 4, 0.6);
@@ -90,10 +93,10 @@ fn background_rgb(cfg: &SceneConfig, hit: Hit, o: &Point3<f64>) -> ([f64; 3], f6
                 let k = look.cloud_scale;
                 v *= 1.0 + look.clouds * fractal3(seed.wrapping_add(505), [d.x * k, d.y * k, d.z * k], 1.0, 5, 0.55);
             }
-            ([v * 0.97, v * 0.99, v], f64::INFINITY, 0.0)
+            ([v * 0.97, v * 0.99, v], f64::INFINITY)
         }
         // Not background: shaded by the caller.
-        Hit::Conductor(p) | Hit::Occluder(p) => ([0.0; 3], (p - o).norm(), 0.0),
+        Hit::Conductor(p) | Hit::Occluder(p) => ([0.0; 3], (p - o).norm()),
     }
 }
 
@@ -127,7 +130,7 @@ fn glaze(cfg: &SceneConfig, truth: &Truth, d: &Vector3<f64>, p: &Point3<f64>, n:
     let cos_i = -d.dot(n);
     let r = fresnel(cos_i);
     let mirror = d + n * (2.0 * cos_i);
-    let (reflected, _, _) = background_rgb(cfg, truth.background_hit(p, &mirror), p);
+    let (reflected, _) = background_rgb(cfg, truth.background_hit(p, &mirror), p);
     let body = truth.body();
     let core_r = 0.5 * CORE_DIAMETER_M;
     let mut seen = [0.0; 3];

@@ -91,8 +91,7 @@ pub fn outline_beyond(img: &Gray, edge: &Line, other: &Line, start_px: f64, s: &
     let (nx, ny) = edge.normal();
     let (tx, ty) = edge.direction();
     let (x0, y0) = (edge.rho * nx, edge.rho * ny);
-    // +1 where the edge's normal points away from the other silhouette.
-    let out_sign = if other.distance(x0 + nx, y0 + ny).abs() > other.distance(x0, y0).abs() { 1.0 } else { -1.0 };
+    let out_sign = edge.outward_from(other);
     let diag = ((img.width * img.width + img.height * img.height) as f64).sqrt();
     let grads = &mut s.grads;
     grads.clear();
